@@ -1,0 +1,69 @@
+"""The model layer: parameters, chain, hybrid stick/slip system, steppers, equilibria, regime.
+
+Pure numpy/scipy (numba optional); nothing here imports ROS.
+"""
+
+from .chain import Chain, disk_names
+from .equilibria import (
+    Equilibrium,
+    EquilibriumBranch,
+    SpecialPoint,
+    equilibria,
+    equilibrium_branch,
+    hopf_friction_slope,
+    rotating_state,
+    rotation_speeds,
+    stable_rotation,
+    sticking_state,
+)
+from .hybrid import DrillString, EventKind, HybridState, Mode, OperatingPoint
+from .parameters import ModelParameters, ParameterError, SIScale
+from .regime import Regime, RegimeReport, RegimeThresholds, classify, stick_slip_severity
+from .stepper import (
+    DEFAULT_STEP,
+    BatchResult,
+    Event,
+    Stepper,
+    Trajectory,
+    ZenoError,
+    advance_batch,
+    drill_string,
+    simulate,
+)
+
+__all__ = [
+    "DEFAULT_STEP",
+    "BatchResult",
+    "Chain",
+    "DrillString",
+    "Equilibrium",
+    "EquilibriumBranch",
+    "Event",
+    "EventKind",
+    "HybridState",
+    "Mode",
+    "ModelParameters",
+    "OperatingPoint",
+    "ParameterError",
+    "Regime",
+    "RegimeReport",
+    "RegimeThresholds",
+    "SIScale",
+    "SpecialPoint",
+    "Stepper",
+    "Trajectory",
+    "ZenoError",
+    "advance_batch",
+    "classify",
+    "disk_names",
+    "drill_string",
+    "equilibria",
+    "equilibrium_branch",
+    "hopf_friction_slope",
+    "rotating_state",
+    "rotation_speeds",
+    "stable_rotation",
+    "sticking_state",
+    "simulate",
+    "stick_slip_severity",
+]

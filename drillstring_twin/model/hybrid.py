@@ -1,0 +1,222 @@
+"""The hybrid drill-string system of eq. (3)-(8): state layout, modes, linearisations.
+
+:class:`DrillString` binds the model parameters to the compiled kernel of
+:mod:`drillstring_twin.model.kernel` and offers the quantities a user asks of a state:
+absolute angles, the torque on bit, stored energy and the work integrals.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import kernel
+from .chain import Chain
+from .parameters import ModelParameters, check_finite, check_non_negative
+
+FloatArray = NDArray[np.float64]
+
+
+class Mode(IntEnum):
+    """Mode of the hybrid system (Section 3 of the paper)."""
+
+    SLIP_BACKWARD = kernel.SLIP_BACKWARD
+    STICK = kernel.STICK
+    SLIP_FORWARD = kernel.SLIP_FORWARD
+
+
+class EventKind(IntEnum):
+    """Kinds of mode switches written to the event log."""
+
+    STOP = kernel.EVENT_STOP
+    BREAKAWAY_FORWARD = kernel.EVENT_BREAKAWAY_FORWARD
+    BREAKAWAY_BACKWARD = kernel.EVENT_BREAKAWAY_BACKWARD
+    REVERSAL = kernel.EVENT_REVERSAL
+    GRAZE = kernel.EVENT_GRAZE
+    FAILED_BREAKAWAY = kernel.EVENT_FAILED_BREAKAWAY
+
+
+@dataclass
+class HybridState:
+    """A point of the hybrid flow: kernel state vector ``y``, mode and time ``tau``."""
+
+    y: FloatArray
+    mode: Mode
+    time: float = 0.0
+
+    def copy(self) -> HybridState:
+        """An independent copy."""
+        return HybridState(self.y.copy(), self.mode, self.time)
+
+
+@dataclass(frozen=True)
+class OperatingPoint:
+    """Commands in nondimensional units: drive torque ``ups`` and weight on bit ``eps``."""
+
+    ups: float
+    eps: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "ups", check_finite("ups", self.ups))
+        object.__setattr__(self, "eps", check_non_negative("eps", self.eps))
+
+
+@dataclass(frozen=True)
+class DrillString:
+    """The lumped model of ``n`` pipes plus rotary table, collar and bit."""
+
+    params: ModelParameters
+    chain: Chain = field(init=False)
+    inv_inertia: FloatArray = field(init=False, repr=False)
+    friction: FloatArray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        chain = Chain.from_parameters(self.params)
+        object.__setattr__(self, "chain", chain)
+        object.__setattr__(self, "inv_inertia", 1.0 / chain.inertia)
+        p = self.params
+        object.__setattr__(
+            self, "friction", np.array([p.mu_cb, p.mu_sb, p.friction_decay], dtype=np.float64)
+        )
+
+    # -- state layout ----------------------------------------------------------------
+    @property
+    def n_disks(self) -> int:
+        """Number of disks ``N``."""
+        return self.chain.n_disks
+
+    @property
+    def state_size(self) -> int:
+        """Length of the kernel state vector."""
+        return 2 * self.n_disks + 3
+
+    def twists(self, y: FloatArray) -> FloatArray:
+        """Link twists ``theta_i - theta_{i+1}`` (view)."""
+        return y[..., : self.n_disks - 1]
+
+    def speeds(self, y: FloatArray) -> FloatArray:
+        """Disk angular speeds, table to bit (view)."""
+        return y[..., self.n_disks - 1 : 2 * self.n_disks - 1]
+
+    def bit_speed(self, y: FloatArray) -> FloatArray | float:
+        """Angular speed of the bit."""
+        return y[..., 2 * self.n_disks - 2]  # type: ignore[no-any-return]
+
+    def bit_angle(self, y: FloatArray) -> FloatArray | float:
+        """Absolute angle of the bit."""
+        return y[..., 2 * self.n_disks - 1]  # type: ignore[no-any-return]
+
+    def angles(self, y: FloatArray) -> FloatArray:
+        """Absolute disk angles, table to bit: the bit angle plus the twists below each disk."""
+        twists = self.twists(y)
+        below = np.cumsum(twists[..., ::-1], axis=-1)[..., ::-1]
+        bit = np.asarray(self.bit_angle(y))[..., None]
+        return np.concatenate([bit + below, bit], axis=-1)
+
+    def reduced(self, y: FloatArray) -> FloatArray:
+        """Twists and speeds only (length ``2N - 1``): the state the dynamics depend on."""
+        return y[..., : 2 * self.n_disks - 1]
+
+    def make_state(
+        self, twists: FloatArray, speeds: FloatArray, bit_angle: float = 0.0
+    ) -> FloatArray:
+        """Kernel state vector from twists and speeds, with zero work integrals."""
+        n = self.n_disks
+        twists = np.asarray(twists, dtype=np.float64)
+        speeds = np.asarray(speeds, dtype=np.float64)
+        if twists.shape != (n - 1,) or speeds.shape != (n,):
+            raise ValueError(f"expected {n - 1} twists and {n} speeds for {n} disks")
+        if not (np.all(np.isfinite(twists)) and np.all(np.isfinite(speeds))):
+            raise ValueError("twists and speeds must be finite")
+        y = np.zeros(self.state_size)
+        y[: n - 1] = twists
+        y[n - 1 : 2 * n - 1] = speeds
+        y[2 * n - 1] = bit_angle
+        return y
+
+    def to_paper_state(self, y: FloatArray) -> FloatArray:
+        """The state ``x = [w_0, d_0, w_1, d_1, ..., w_r, d_r, w_b]`` of Section 4.1."""
+        n = self.n_disks
+        x = np.empty(2 * n - 1)
+        x[0::2] = self.speeds(y)
+        x[1::2] = self.twists(y)
+        return x
+
+    # -- physics of a state ------------------------------------------------------------
+    def reaction_torque(self, y: FloatArray) -> float:
+        """Reaction torque on the bit ``tau_r`` of eq. (4) and (8)."""
+        c = self.chain
+        return float(kernel.reaction_torque(y, c.link_damping, c.link_stiffness, c.ground_damping))
+
+    def bit_torque(self, y: FloatArray, mode: Mode, eps: float) -> float:
+        """Torque on bit: the friction torque in slip (eq. (4)), the reaction in stick (eq. (8))."""
+        if mode == Mode.STICK:
+            return self.reaction_torque(y)
+        p = self.params
+        speed = float(self.bit_speed(y))
+        return int(mode) * float(
+            kernel.friction_magnitude(speed, eps, p.mu_cb, p.mu_sb, p.friction_decay)
+        )
+
+    def link_torques(self, y: FloatArray) -> FloatArray:
+        """Torque transmitted by each link, ``k d + c (w_i - w_{i+1})``."""
+        c = self.chain
+        speeds = self.speeds(y)
+        return c.link_stiffness * self.twists(y) + c.link_damping * (speeds[:-1] - speeds[1:])
+
+    def stored_energy(self, y: FloatArray) -> float:
+        """Kinetic plus elastic energy ``1/2 w^T J w + 1/2 sum k d^2``."""
+        c = self.chain
+        return 0.5 * float(
+            np.dot(c.inertia, self.speeds(y) ** 2) + np.dot(c.link_stiffness, self.twists(y) ** 2)
+        )
+
+    def work_integrals(self, y: FloatArray) -> tuple[float, float, float]:
+        """(drive work, viscous dissipation, friction work) accumulated since the state's start."""
+        n = self.n_disks
+        return float(y[2 * n]), float(y[2 * n + 1]), float(y[2 * n + 2])
+
+    def vector_field(self, y: FloatArray, mode: Mode, point: OperatingPoint) -> FloatArray:
+        """``dy/dtau`` of eq. (5) in slip or eq. (7) in stick."""
+        c = self.chain
+        out = np.empty_like(y)
+        kernel.vector_field(
+            y, int(mode), point.ups, point.eps, self.inv_inertia, c.link_damping,
+            c.link_stiffness, c.ground_damping, self.friction, out,
+        )
+        return out
+
+    # -- linearisations ----------------------------------------------------------------
+    def slip_matrix(self, friction_slope: float) -> FloatArray:
+        """Jacobian of the slip flow in the reduced state (twists, speeds).
+
+        ``friction_slope = -dT_b/dw_b`` at the linearisation point (the ``q`` of the notes):
+        it enters as negative damping on the bit. The matrix depends on nothing else.
+        """
+        c = self.chain
+        n = self.n_disks
+        d = c.difference_matrix()
+        inv_j = np.diag(self.inv_inertia)
+        damping = c.damping_matrix().copy()
+        damping[-1, -1] -= friction_slope
+        a = np.zeros((2 * n - 1, 2 * n - 1))
+        a[: n - 1, n - 1 :] = d
+        a[n - 1 :, : n - 1] = -inv_j @ d.T @ np.diag(c.link_stiffness)
+        a[n - 1 :, n - 1 :] = -inv_j @ damping
+        return a
+
+    def stick_matrix(self) -> FloatArray:
+        """Matrix of the linear stick flow (eq. (7)) in (twists, speeds without the bit)."""
+        n = self.n_disks
+        keep = np.r_[0 : 2 * n - 2]
+        return self.slip_matrix(0.0)[np.ix_(keep, keep)]
+
+    def friction_slope(self, speed: float, eps: float) -> float:
+        """``q = -dT_b/dw = eps (mu_sb - mu_cb) a exp(-a |w|)`` for slip at ``speed``."""
+        p = self.params
+        return eps * (p.mu_sb - p.mu_cb) * p.friction_decay * float(
+            np.exp(-p.friction_decay * abs(speed))
+        )

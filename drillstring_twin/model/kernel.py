@@ -1,0 +1,506 @@
+"""Integration kernel of the hybrid stick/slip system, eq. (5)-(8), compiled by numba.
+
+State vector ``y`` for ``N`` disks (length ``2 N + 3``)::
+
+    y[0 : N-1]     twists   d_i = theta_i - theta_{i+1}   (table ... collar-bit)
+    y[N-1 : 2N-1]  speeds   w_i = theta_i'                (table, pipes, collar, bit)
+    y[2N-1]        bit angle theta_b
+    y[2N]          work done by the drive torque on the table      (int ups w_0)
+    y[2N+1]        energy dissipated by viscous damping            (int sum c dw^2)
+    y[2N+2]        work done by the bit friction                   (int T_b w_b)
+
+Modes: ``+1`` slip forward, ``-1`` slip backward (the sign-symmetric friction of eq. (4)),
+``0`` stick (eq. (7)). Every event function is positive while its mode holds and the mode
+ends when it reaches zero: in slip ``s w_b`` (eq. (6): the bit stops), in stick
+``mu_sb eps - tau_r`` and ``mu_sb eps + tau_r`` (eq. (8): break-away forwards/backwards).
+
+Time stepping is a fixed-step 5th-order Dormand-Prince Runge-Kutta method; an event inside
+a step is located by safeguarded Newton/regula-falsi iteration on the step length (the
+event function evaluated after a Runge-Kutta step of that length), to ``EVENT_TIME_TOL``.
+A touch of zero between two positive end values (grazing) is found from the cubic Hermite
+interpolant of the event function and confirmed on the Runge-Kutta flow.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ._jit import jit, jit_parallel, prange
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+STICK = 0
+SLIP_FORWARD = 1
+SLIP_BACKWARD = -1
+
+# Event kinds written into the event log.
+EVENT_STOP = 0  # slip -> stick: the bit stops and the reaction torque is below break-away
+EVENT_BREAKAWAY_FORWARD = 1  # stick -> slip forward: tau_r reaches +mu_sb eps
+EVENT_BREAKAWAY_BACKWARD = 2  # stick -> slip backward: tau_r reaches -mu_sb eps
+EVENT_REVERSAL = 3  # slip -> slip the other way: the bit stops with |tau_r| above break-away
+EVENT_GRAZE = 4  # the bit touches zero speed and slips on (a stick phase of zero length)
+EVENT_FAILED_BREAKAWAY = 5  # break-away reached tangentially: the bit sticks again at once
+
+STATUS_OK = 0
+STATUS_EVENT_LIMIT = 1  # more events in one interval than the log holds (Zeno or chatter)
+
+EVENT_TIME_TOL = 1e-13
+_MAX_ROOT_ITERATIONS = 60
+
+# Dormand-Prince 5(4) coefficients (the 5th-order solution is propagated).
+_A21 = 1.0 / 5.0
+_A31, _A32 = 3.0 / 40.0, 9.0 / 40.0
+_A41, _A42, _A43 = 44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0
+_A51, _A52, _A53, _A54 = 19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0
+_A61, _A62, _A63, _A64, _A65 = (
+    9017.0 / 3168.0,
+    -355.0 / 33.0,
+    46732.0 / 5247.0,
+    49.0 / 176.0,
+    -5103.0 / 18656.0,
+)
+_B1, _B3, _B4, _B5, _B6 = 35.0 / 384.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0
+
+
+@jit
+def state_size(n_disks: int) -> int:
+    """Length of the kernel state vector for ``n_disks`` disks."""
+    return 2 * n_disks + 3
+
+
+@jit
+def friction_magnitude(speed: float, eps: float, mu_c: float, mu_s: float, decay: float) -> float:
+    """``[mu_cb + (mu_sb - mu_cb) exp(-a |w|)] eps``: the slip friction of eq. (4) and (6)."""
+    return (mu_c + (mu_s - mu_c) * math.exp(-decay * abs(speed))) * eps
+
+
+@jit
+def reaction_torque(y: FloatArray, link_c: FloatArray, link_k: FloatArray, ground: FloatArray) -> float:
+    """``tau_r = zeta_b (w_r - w_b) + beta_b (theta_r - theta_b) - zeta_rb w_b`` (eq. (4), (8))."""
+    n = ground.size
+    w_r = y[2 * n - 3]
+    w_b = y[2 * n - 2]
+    return link_c[n - 2] * (w_r - w_b) + link_k[n - 2] * y[n - 2] - ground[n - 1] * w_b
+
+
+@jit
+def vector_field(
+    y: FloatArray,
+    mode: int,
+    ups: float,
+    eps: float,
+    inv_inertia: FloatArray,
+    link_c: FloatArray,
+    link_k: FloatArray,
+    ground: FloatArray,
+    friction: FloatArray,
+    out: FloatArray,
+) -> None:
+    """Write ``dy/dtau`` of eq. (5) (slip, ``mode = +-1``) or eq. (7) (stick, ``mode = 0``)."""
+    n = inv_inertia.size
+    w0 = n - 1
+    w_b = y[w0 + n - 1]
+    bit_friction = 0.0
+    if mode != 0:
+        bit_friction = mode * friction_magnitude(w_b, eps, friction[0], friction[1], friction[2])
+    transmitted = 0.0  # torque of the link above the current disk
+    dissipation = 0.0
+    for i in range(n):
+        w_i = y[w0 + i]
+        torque = transmitted - ground[i] * w_i
+        dissipation += ground[i] * w_i * w_i
+        if i < n - 1:
+            relative = w_i - y[w0 + i + 1]
+            transmitted = link_k[i] * y[i] + link_c[i] * relative
+            torque -= transmitted
+            dissipation += link_c[i] * relative * relative
+            out[i] = relative
+        out[w0 + i] = torque * inv_inertia[i]
+    out[w0] += ups * inv_inertia[0]
+    if mode == 0:
+        out[w0 + n - 1] = 0.0
+    else:
+        out[w0 + n - 1] -= bit_friction * inv_inertia[n - 1]
+    out[2 * n - 1] = w_b
+    out[2 * n] = ups * y[w0]
+    out[2 * n + 1] = dissipation
+    out[2 * n + 2] = bit_friction * w_b
+
+
+@jit
+def event_value(
+    y: FloatArray,
+    dy: FloatArray,
+    mode: int,
+    which: int,
+    eps: float,
+    link_c: FloatArray,
+    link_k: FloatArray,
+    ground: FloatArray,
+    mu_s: float,
+) -> tuple[float, float]:
+    """Event function ``g`` (positive inside the mode) and its time derivative.
+
+    In slip (``which`` ignored): ``g = s w_b``. In stick, ``which = +1`` gives
+    ``mu_sb eps - tau_r`` (break-away forwards) and ``which = -1`` gives ``mu_sb eps + tau_r``.
+    """
+    n = ground.size
+    if mode != 0:
+        return mode * y[2 * n - 2], mode * dy[2 * n - 2]
+    tau = reaction_torque(y, link_c, link_k, ground)
+    # In stick w_b = w_b' = 0, so tau_r' = zeta_b w_r' + beta_b d_r'.
+    dtau = link_c[n - 2] * dy[2 * n - 3] + link_k[n - 2] * dy[n - 2]
+    return mu_s * eps - which * tau, -which * dtau
+
+
+@jit
+def rk_step(
+    y: FloatArray,
+    k1: FloatArray,
+    h: float,
+    mode: int,
+    ups: float,
+    eps: float,
+    inv_inertia: FloatArray,
+    link_c: FloatArray,
+    link_k: FloatArray,
+    ground: FloatArray,
+    friction: FloatArray,
+    stages: FloatArray,
+    y_new: FloatArray,
+) -> None:
+    """One Dormand-Prince 5th-order step of length ``h`` from ``y`` (with ``k1 = f(y)``)."""
+    m = y.size
+    tmp = stages[0]
+    k2, k3, k4, k5, k6 = stages[1], stages[2], stages[3], stages[4], stages[5]
+    for j in range(m):
+        tmp[j] = y[j] + h * _A21 * k1[j]
+    vector_field(tmp, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, k2)
+    for j in range(m):
+        tmp[j] = y[j] + h * (_A31 * k1[j] + _A32 * k2[j])
+    vector_field(tmp, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, k3)
+    for j in range(m):
+        tmp[j] = y[j] + h * (_A41 * k1[j] + _A42 * k2[j] + _A43 * k3[j])
+    vector_field(tmp, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, k4)
+    for j in range(m):
+        tmp[j] = y[j] + h * (_A51 * k1[j] + _A52 * k2[j] + _A53 * k3[j] + _A54 * k4[j])
+    vector_field(tmp, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, k5)
+    for j in range(m):
+        tmp[j] = y[j] + h * (
+            _A61 * k1[j] + _A62 * k2[j] + _A63 * k3[j] + _A64 * k4[j] + _A65 * k5[j]
+        )
+    vector_field(tmp, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, k6)
+    for j in range(m):
+        y_new[j] = y[j] + h * (
+            _B1 * k1[j] + _B3 * k3[j] + _B4 * k4[j] + _B5 * k5[j] + _B6 * k6[j]
+        )
+
+
+@jit
+def _hermite_dips_below_zero(g0: float, d0: float, g1: float, d1: float) -> bool:
+    """Whether the cubic Hermite interpolant on [0, 1] (values g, slopes d) has an interior
+    minimum at or below zero, while both end values are positive."""
+    if not (d0 < 0.0 and d1 > 0.0):
+        return False
+    # p(s) = g0 + d0 s + c2 s^2 + c3 s^3
+    c2 = 3.0 * (g1 - g0) - 2.0 * d0 - d1
+    c3 = 2.0 * (g0 - g1) + d0 + d1
+    # p'(s) = d0 + 2 c2 s + 3 c3 s^2 = 0
+    s_min = -1.0
+    if abs(c3) < 1e-300:
+        if c2 > 0.0:
+            s_min = -d0 / (2.0 * c2)
+    else:
+        disc = c2 * c2 - 3.0 * c3 * d0
+        if disc >= 0.0:
+            root = math.sqrt(disc)
+            for s in ((-c2 + root) / (3.0 * c3), (-c2 - root) / (3.0 * c3)):
+                if 0.0 < s < 1.0 and 2.0 * c2 + 6.0 * c3 * s > 0.0:
+                    s_min = s
+    if not 0.0 < s_min < 1.0:
+        return False
+    return g0 + s_min * (d0 + s_min * (c2 + s_min * c3)) <= 0.0
+
+
+@jit
+def _event_after(
+    theta: float,
+    y0: FloatArray,
+    k1: FloatArray,
+    mode: int,
+    which: int,
+    ups: float,
+    eps: float,
+    inv_inertia: FloatArray,
+    link_c: FloatArray,
+    link_k: FloatArray,
+    ground: FloatArray,
+    friction: FloatArray,
+    stages: FloatArray,
+    y_out: FloatArray,
+    dy_out: FloatArray,
+) -> tuple[float, float]:
+    """Event function and slope after a Runge-Kutta step of length ``theta`` from ``y0``."""
+    rk_step(y0, k1, theta, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, stages, y_out)
+    vector_field(y_out, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, dy_out)
+    return event_value(y_out, dy_out, mode, which, eps, link_c, link_k, ground, friction[1])
+
+
+@jit
+def _bracketed_root(
+    lo: float,
+    g_lo: float,
+    hi: float,
+    g_hi: float,
+    of_slope: bool,
+    y0: FloatArray,
+    k1: FloatArray,
+    mode: int,
+    which: int,
+    ups: float,
+    eps: float,
+    inv_inertia: FloatArray,
+    link_c: FloatArray,
+    link_k: FloatArray,
+    ground: FloatArray,
+    friction: FloatArray,
+    stages: FloatArray,
+    y_out: FloatArray,
+    dy_out: FloatArray,
+) -> float:
+    """Zero in [lo, hi] of the event function after a step (or of its slope, ``of_slope``).
+
+    ``g_lo`` and ``g_hi`` are the values at the ends and have opposite signs. Each iterate
+    is a Newton step where it stays inside the bracket (values only), else an Illinois
+    regula-falsi step; the bracket shrinks to ``EVENT_TIME_TOL``. Returns the end of the
+    final bracket on the far side of the zero (where the mode has ended).
+    """
+    side = 0
+    guess = -1.0
+    for _ in range(_MAX_ROOT_ITERATIONS):
+        if hi - lo <= EVENT_TIME_TOL:
+            break
+        x = guess if lo < guess < hi else (lo * g_hi - hi * g_lo) / (g_hi - g_lo)
+        if not lo < x < hi:
+            x = 0.5 * (lo + hi)
+        value, slope = _event_after(
+            x, y0, k1, mode, which, ups, eps, inv_inertia, link_c, link_k, ground, friction,
+            stages, y_out, dy_out,
+        )
+        if of_slope:
+            value = slope
+        if value == 0.0:
+            return x
+        guess = -1.0 if of_slope or slope == 0.0 else x - value / slope
+        if guess > 0.0 and abs(guess - x) <= 0.5 * EVENT_TIME_TOL:
+            # Newton has converged: step just past the zero, to where the mode has ended
+            return min(hi, max(guess, x) + 0.5 * EVENT_TIME_TOL)
+        if (value > 0.0) == (g_lo > 0.0):
+            lo, g_lo = x, value
+            if side == -1:
+                g_hi *= 0.5
+            side = -1
+        else:
+            hi, g_hi = x, value
+            if side == 1:
+                g_lo *= 0.5
+            side = 1
+    return hi
+
+
+@jit
+def _earliest_event(
+    h: float,
+    y0: FloatArray,
+    k1: FloatArray,
+    y1: FloatArray,
+    f1: FloatArray,
+    mode: int,
+    ups: float,
+    eps: float,
+    inv_inertia: FloatArray,
+    link_c: FloatArray,
+    link_k: FloatArray,
+    ground: FloatArray,
+    friction: FloatArray,
+    stages: FloatArray,
+    y_out: FloatArray,
+    dy_out: FloatArray,
+) -> tuple[float, int]:
+    """Earliest event in (0, h] of the step ``y0 -> y1``: (time in the step, which), or
+    (-1, 0) when the mode holds through the whole step."""
+    best_time = -1.0
+    best_which = 0
+    n_functions = 1 if mode != 0 else 2
+    for index in range(n_functions):
+        which = 1 if index == 0 else -1
+        g0, s0 = event_value(y0, k1, mode, which, eps, link_c, link_k, ground, friction[1])
+        g1, s1 = event_value(y1, f1, mode, which, eps, link_c, link_k, ground, friction[1])
+        hi = -1.0
+        if g1 <= 0.0:
+            if g0 <= 0.0:
+                # the mode began on its own boundary and did not get away from it
+                hi = 0.0
+            else:
+                hi = _bracketed_root(
+                    0.0, g0, h, g1, False, y0, k1, mode, which, ups, eps, inv_inertia, link_c,
+                    link_k, ground, friction, stages, y_out, dy_out,
+                )
+        elif g0 > 0.0 and _hermite_dips_below_zero(g0, s0 * h, g1, s1 * h):
+            t_min = _bracketed_root(
+                0.0, s0, h, s1, True, y0, k1, mode, which, ups, eps, inv_inertia, link_c,
+                link_k, ground, friction, stages, y_out, dy_out,
+            )
+            g_min, _ = _event_after(
+                t_min, y0, k1, mode, which, ups, eps, inv_inertia, link_c, link_k, ground,
+                friction, stages, y_out, dy_out,
+            )
+            if g_min <= 0.0:
+                hi = _bracketed_root(
+                    0.0, g0, t_min, g_min, False, y0, k1, mode, which, ups, eps, inv_inertia,
+                    link_c, link_k, ground, friction, stages, y_out, dy_out,
+                )
+        if hi >= 0.0 and (best_time < 0.0 or hi < best_time):
+            best_time = hi
+            best_which = which
+    return best_time, best_which
+
+
+@jit
+def _switch_mode(
+    y: FloatArray,
+    mode: int,
+    which: int,
+    eps: float,
+    link_c: FloatArray,
+    link_k: FloatArray,
+    ground: FloatArray,
+    mu_s: float,
+) -> tuple[int, int]:
+    """New mode and event kind at an event of ``mode`` (the state sits on the boundary)."""
+    n = ground.size
+    if mode == 0:
+        y[2 * n - 2] = 0.0
+        if which == 1:
+            return SLIP_FORWARD, EVENT_BREAKAWAY_FORWARD
+        return SLIP_BACKWARD, EVENT_BREAKAWAY_BACKWARD
+    y[2 * n - 2] = 0.0  # the bit speed is zero on the switching manifold Gamma
+    tau = reaction_torque(y, link_c, link_k, ground)
+    break_away = mu_s * eps
+    if mode * tau >= break_away:
+        return mode, EVENT_GRAZE
+    if -mode * tau >= break_away:
+        return -mode, EVENT_REVERSAL
+    return STICK, EVENT_STOP
+
+
+@jit
+def advance(
+    y: FloatArray,
+    mode: int,
+    t_start: float,
+    t_end: float,
+    max_step: float,
+    ups: float,
+    eps: float,
+    inv_inertia: FloatArray,
+    link_c: FloatArray,
+    link_k: FloatArray,
+    ground: FloatArray,
+    friction: FloatArray,
+    event_time: FloatArray,
+    event_kind: IntArray,
+) -> tuple[int, int, int]:
+    """Advance ``y`` (in place) from ``t_start`` to ``t_end`` with steps of at most ``max_step``.
+
+    Events are written to ``event_time``/``event_kind`` (their length is the event limit).
+    Returns ``(mode, number of events, status)``.
+    """
+    m = y.size
+    stages = np.empty((6, m))
+    k1 = np.empty(m)
+    f1 = np.empty(m)
+    y1 = np.empty(m)
+    y_event = np.empty(m)
+    dy_event = np.empty(m)
+    span = t_end - t_start
+    if span <= 0.0:
+        return mode, 0, STATUS_OK
+    n_steps = max(1, math.ceil(span / max_step - 1e-9))
+    capacity = event_time.size
+    n_events = 0
+    t = t_start
+    vector_field(y, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, k1)
+    for step in range(1, n_steps + 1):
+        t_target = t_end if step == n_steps else t_start + step * (span / n_steps)
+        while t < t_target:
+            h = t_target - t
+            rk_step(y, k1, h, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, stages, y1)
+            vector_field(y1, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, f1)
+            theta, which = _earliest_event(
+                h, y, k1, y1, f1, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction,
+                stages, y_event, dy_event,
+            )
+            if theta < 0.0:
+                y[:] = y1
+                k1[:] = f1
+                t = t_target
+                continue
+            if n_events >= capacity:
+                return mode, n_events, STATUS_EVENT_LIMIT
+            if theta > 0.0:
+                rk_step(y, k1, theta, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, stages, y1)
+                y[:] = y1
+            if theta == 0.0 and mode != 0:
+                # released exactly at break-away but the bit does not move off: stick again
+                y[2 * inv_inertia.size - 2] = 0.0
+                mode, kind = STICK, EVENT_FAILED_BREAKAWAY
+            else:
+                mode, kind = _switch_mode(y, mode, which, eps, link_c, link_k, ground, friction[1])
+            t = min(t + theta, t_target)
+            event_time[n_events] = t
+            event_kind[n_events] = kind
+            n_events += 1
+            vector_field(y, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, k1)
+    return mode, n_events, STATUS_OK
+
+
+@jit_parallel
+def advance_batch(
+    states: FloatArray,
+    modes: IntArray,
+    t_start: float,
+    t_end: float,
+    max_step: float,
+    ups: float,
+    eps: float,
+    inv_inertia: FloatArray,
+    link_c: FloatArray,
+    link_k: FloatArray,
+    ground: FloatArray,
+    friction: FloatArray,
+    event_limit: int,
+    event_counts: IntArray,
+    status: IntArray,
+) -> None:
+    """Advance many trajectories (rows of ``states``) in parallel, in place.
+
+    ``event_counts[i, kind]`` counts the events of each kind of trajectory ``i``.
+    """
+    for i in prange(states.shape[0]):
+        times = np.empty(event_limit)
+        kinds = np.empty(event_limit, dtype=np.int64)
+        row = states[i].copy()
+        mode, n_events, code = advance(
+            row, modes[i], t_start, t_end, max_step, ups, eps, inv_inertia, link_c, link_k,
+            ground, friction, times, kinds,
+        )
+        states[i] = row
+        modes[i] = mode
+        status[i] = code
+        for j in range(n_events):
+            event_counts[i, kinds[j]] += 1

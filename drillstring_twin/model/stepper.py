@@ -1,0 +1,212 @@
+"""Time stepping of the hybrid system: a real-time stepper, ``simulate`` and a batch mode."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import kernel
+from .hybrid import DrillString, EventKind, HybridState, Mode, OperatingPoint
+from .parameters import ModelParameters, ParameterError, check_positive
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+DEFAULT_STEP = 2e-3
+"""Default integration step (nondimensional time): the stick-slip period of Fig. 3 is then
+converged to about 1e-10 (see ``bench/bench_model.py``)."""
+
+DEFAULT_EVENT_LIMIT = 10_000
+"""Most events allowed in one call of :meth:`Stepper.advance` before it reports Zeno chatter."""
+
+
+class ZenoError(RuntimeError):
+    """More mode switches in one interval than the event limit: chattering or a Zeno sequence."""
+
+
+@dataclass(frozen=True)
+class Event:
+    """A mode switch at time ``time``."""
+
+    time: float
+    kind: EventKind
+
+
+class Stepper:
+    """Advances one hybrid state by fixed output intervals, for real-time use.
+
+    Commands may change between calls; a call integrates with steps of at most ``max_step``
+    that end exactly on the interval's end, and handles any number of events inside it.
+    """
+
+    def __init__(
+        self,
+        system: DrillString,
+        state: HybridState,
+        max_step: float = DEFAULT_STEP,
+        event_limit: int = DEFAULT_EVENT_LIMIT,
+    ) -> None:
+        if state.y.shape != (system.state_size,):
+            raise ValueError(f"state has shape {state.y.shape}, expected ({system.state_size},)")
+        self.system = system
+        self.state = state.copy()
+        self.max_step = check_positive("max_step", max_step)
+        self._event_time = np.empty(event_limit)
+        self._event_kind = np.empty(event_limit, dtype=np.int64)
+
+    def advance(self, interval: float, point: OperatingPoint) -> list[Event]:
+        """Advance by ``interval`` at the operating point ``point``; return the events.
+
+        On a Zeno error the state is left as it was before the call.
+        """
+        check_positive("interval", interval)
+        s = self.system
+        c = s.chain
+        y = self.state.y.copy()
+        t0 = self.state.time
+        mode, n_events, status = kernel.advance(
+            y, int(self.state.mode), t0, t0 + interval, self.max_step, point.ups, point.eps,
+            s.inv_inertia, c.link_damping, c.link_stiffness, c.ground_damping, s.friction,
+            self._event_time, self._event_kind,
+        )
+        if status == kernel.STATUS_EVENT_LIMIT:
+            raise ZenoError(
+                f"more than {self._event_time.size} mode switches between tau = {t0:.9g} and "
+                f"{t0 + interval:.9g} (ups = {point.ups}, eps = {point.eps})"
+            )
+        self.state = HybridState(y, Mode(mode), t0 + interval)
+        return [
+            Event(float(self._event_time[i]), EventKind(int(self._event_kind[i])))
+            for i in range(n_events)
+        ]
+
+
+@dataclass
+class Trajectory:
+    """Result of :func:`simulate` (field names after ``scipy.integrate.solve_ivp``)."""
+
+    t: FloatArray  # (T,) sample times
+    y: FloatArray  # (T, state size) kernel states
+    mode: IntArray  # (T,) mode at each sample
+    events: list[Event]
+    system: DrillString
+    point: OperatingPoint
+    final: HybridState
+    status: int = 0
+    message: str = "reached t_end"
+    extras: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def bit_speed(self) -> FloatArray:
+        """Bit speed at the samples."""
+        return np.asarray(self.system.bit_speed(self.y))
+
+    @property
+    def speeds(self) -> FloatArray:
+        """All disk speeds at the samples, shape (T, N)."""
+        return self.system.speeds(self.y)
+
+    def mean_bit_speed(self, t_from: float | None = None) -> float:
+        """Eq. (9): mean bit speed over ``[t_from, t_end]`` (default: the whole run).
+
+        Computed exactly as the bit's angle gained divided by the time.
+        """
+        index = 0 if t_from is None else int(np.searchsorted(self.t, t_from))
+        index = min(index, self.t.size - 2)
+        angle = np.asarray(self.system.bit_angle(self.y))
+        return float((angle[-1] - angle[index]) / (self.t[-1] - self.t[index]))
+
+    def bit_torque(self) -> FloatArray:
+        """Torque on bit at the samples (friction in slip, reaction in stick)."""
+        return np.array(
+            [
+                self.system.bit_torque(row, Mode(int(m)), self.point.eps)
+                for row, m in zip(self.y, self.mode, strict=True)
+            ]
+        )
+
+
+def simulate(
+    system: DrillString,
+    initial: HybridState,
+    point: OperatingPoint,
+    t_end: float,
+    output_interval: float = 0.01,
+    max_step: float = DEFAULT_STEP,
+) -> Trajectory:
+    """Integrate from ``initial`` to ``t_end`` and sample every ``output_interval``.
+
+    Returns the sampled trajectory and the event log; a Zeno sequence ends the run early
+    with ``status = 1`` and a message.
+    """
+    check_positive("t_end", t_end - initial.time)
+    check_positive("output_interval", output_interval)
+    n_intervals = max(1, int(np.ceil((t_end - initial.time) / output_interval - 1e-9)))
+    interval = (t_end - initial.time) / n_intervals
+    stepper = Stepper(system, initial, max_step)
+    times = [initial.time]
+    states = [initial.y.copy()]
+    modes = [int(initial.mode)]
+    events: list[Event] = []
+    status, message = 0, "reached t_end"
+    for _ in range(n_intervals):
+        try:
+            events.extend(stepper.advance(interval, point))
+        except ZenoError as error:
+            status, message = 1, str(error)
+            break
+        times.append(stepper.state.time)
+        states.append(stepper.state.y.copy())
+        modes.append(int(stepper.state.mode))
+    return Trajectory(
+        np.array(times), np.array(states), np.array(modes, dtype=np.int64), events, system,
+        point, stepper.state.copy(), status, message,
+    )
+
+
+@dataclass
+class BatchResult:
+    """Final states of :func:`advance_batch`, with per-trajectory event counts by kind."""
+
+    y: FloatArray  # (B, state size)
+    mode: IntArray  # (B,)
+    event_counts: IntArray  # (B, number of event kinds)
+    status: IntArray  # (B,) 0 ok, 1 event limit reached
+
+
+def advance_batch(
+    system: DrillString,
+    states: FloatArray,
+    modes: IntArray,
+    point: OperatingPoint,
+    duration: float,
+    max_step: float = DEFAULT_STEP,
+    event_limit: int = DEFAULT_EVENT_LIMIT,
+) -> BatchResult:
+    """Advance many initial conditions together over ``duration`` (on all cores).
+
+    Each trajectory follows exactly the arithmetic of :class:`Stepper`.
+    """
+    check_positive("duration", duration)
+    states = np.array(states, dtype=np.float64, copy=True)
+    modes = np.array(modes, dtype=np.int64, copy=True)
+    if states.ndim != 2 or states.shape[1] != system.state_size or modes.shape != states.shape[:1]:
+        raise ParameterError(
+            f"expected states of shape (B, {system.state_size}) and modes of shape (B,)"
+        )
+    c = system.chain
+    counts = np.zeros((states.shape[0], len(EventKind)), dtype=np.int64)
+    status = np.zeros(states.shape[0], dtype=np.int64)
+    kernel.advance_batch(
+        states, modes, 0.0, duration, max_step, point.ups, point.eps, system.inv_inertia,
+        c.link_damping, c.link_stiffness, c.ground_damping, system.friction, event_limit, counts,
+        status,
+    )
+    return BatchResult(states, modes, counts, status)
+
+
+def drill_string(n_pipes: int = 1, **overrides: float) -> DrillString:
+    """Shortcut: the Table 1 string with ``n_pipes`` pipes and any parameter overridden."""
+    return DrillString(ModelParameters(n_pipes=n_pipes, **overrides))  # type: ignore[arg-type]
