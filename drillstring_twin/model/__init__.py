@@ -62,8 +62,8 @@ __all__ = [
     "hopf_friction_slope",
     "rotating_state",
     "rotation_speeds",
-    "stable_rotation",
-    "sticking_state",
     "simulate",
+    "stable_rotation",
     "stick_slip_severity",
+    "sticking_state",
 ]

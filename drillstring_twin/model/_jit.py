@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -24,13 +24,13 @@ try:
 
     def jit(function: F) -> F:
         """Compile ``function`` in nopython mode with an on-disk cache."""
-        return numba.njit(cache=True, nogil=True)(function)  # type: ignore[no-any-return]
+        return cast(F, numba.njit(cache=True, nogil=True)(function))
 
     def jit_parallel(function: F) -> F:
         """Compile ``function`` with ``prange`` loops run on all cores."""
-        return numba.njit(cache=True, nogil=True, parallel=True)(function)  # type: ignore[no-any-return]
+        return cast(F, numba.njit(cache=True, nogil=True, parallel=True)(function))
 
-    prange = numba.prange
+    prange: Callable[..., range] = numba.prange
 except ImportError:
     JIT_ENABLED = False
 

@@ -18,7 +18,7 @@ FloatArray = NDArray[np.float64]
 
 
 def disk_names(n_pipes: int) -> list[str]:
-    """Disk names top to bottom: ``rotary_table``, ``pipe_1`` ... ``pipe_n``, ``collar``, ``bit``."""
+    """Names top to bottom: ``rotary_table``, ``pipe_1`` ... ``pipe_n``, ``collar``, ``bit``."""
     return ["rotary_table", *(f"pipe_{i}" for i in range(1, n_pipes + 1)), "collar", "bit"]
 
 

@@ -142,7 +142,7 @@ def equilibria(system: DrillString, point: OperatingPoint) -> list[Equilibrium]:
                 "rotation",
                 speed,
                 rotating_state(system, speed, point.ups),
-                np.linalg.eigvals(system.slip_matrix(q)),
+                np.linalg.eigvals(system.slip_matrix(q)).astype(np.complex128),
             )
         )
     if sticking_exists(system, point):
@@ -151,7 +151,7 @@ def equilibria(system: DrillString, point: OperatingPoint) -> list[Equilibrium]:
                 "sticking",
                 0.0,
                 sticking_state(system, point.ups),
-                np.linalg.eigvals(system.stick_matrix()),
+                np.linalg.eigvals(system.stick_matrix()).astype(np.complex128),
             )
         )
     return found
@@ -252,10 +252,9 @@ def equilibrium_branch(
                 lambda w, q=q_star: _branch_slope(system, param, fixed, w) - q,
                 ws[i], ws[i + 1], xtol=REFINE_XTOL,
             )
-            if label == "H":
-                # confirm on the eigenvalues that a complex pair crosses here
-                if abs(hopf_test(system, _branch_slope(system, param, fixed, w_star))) > 1e-7:
-                    continue
+            q_star_found = _branch_slope(system, param, fixed, w_star)
+            if label == "H" and abs(hopf_test(system, q_star_found)) > 1e-7:
+                continue  # no complex pair crosses the imaginary axis here
             value = _branch_parameter(system, param, fixed, w_star)
             if low <= value <= high:
                 special.append(

@@ -103,11 +103,11 @@ class DrillString:
 
     def bit_speed(self, y: FloatArray) -> FloatArray | float:
         """Angular speed of the bit."""
-        return y[..., 2 * self.n_disks - 2]  # type: ignore[no-any-return]
+        return y[..., 2 * self.n_disks - 2]
 
     def bit_angle(self, y: FloatArray) -> FloatArray | float:
         """Absolute angle of the bit."""
-        return y[..., 2 * self.n_disks - 1]  # type: ignore[no-any-return]
+        return y[..., 2 * self.n_disks - 1]
 
     def angles(self, y: FloatArray) -> FloatArray:
         """Absolute disk angles, table to bit: the bit angle plus the twists below each disk."""
@@ -211,8 +211,7 @@ class DrillString:
     def stick_matrix(self) -> FloatArray:
         """Matrix of the linear stick flow (eq. (7)) in (twists, speeds without the bit)."""
         n = self.n_disks
-        keep = np.r_[0 : 2 * n - 2]
-        return self.slip_matrix(0.0)[np.ix_(keep, keep)]
+        return self.slip_matrix(0.0)[: 2 * n - 2, : 2 * n - 2]
 
     def friction_slope(self, speed: float, eps: float) -> float:
         """``q = -dT_b/dw = eps (mu_sb - mu_cb) a exp(-a |w|)`` for slip at ``speed``."""

@@ -79,12 +79,14 @@ def friction_magnitude(speed: float, eps: float, mu_c: float, mu_s: float, decay
 
 
 @jit
-def reaction_torque(y: FloatArray, link_c: FloatArray, link_k: FloatArray, ground: FloatArray) -> float:
+def reaction_torque(
+    y: FloatArray, link_c: FloatArray, link_k: FloatArray, ground: FloatArray
+) -> float:
     """``tau_r = zeta_b (w_r - w_b) + beta_b (theta_r - theta_b) - zeta_rb w_b`` (eq. (4), (8))."""
     n = ground.size
     w_r = y[2 * n - 3]
     w_b = y[2 * n - 2]
-    return link_c[n - 2] * (w_r - w_b) + link_k[n - 2] * y[n - 2] - ground[n - 1] * w_b
+    return float(link_c[n - 2] * (w_r - w_b) + link_k[n - 2] * y[n - 2] - ground[n - 1] * w_b)
 
 
 @jit
@@ -245,7 +247,9 @@ def _event_after(
     dy_out: FloatArray,
 ) -> tuple[float, float]:
     """Event function and slope after a Runge-Kutta step of length ``theta`` from ``y0``."""
-    rk_step(y0, k1, theta, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, stages, y_out)
+    rk_step(
+        y0, k1, theta, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, stages, y_out
+    )
     vector_field(y_out, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, dy_out)
     return event_value(y_out, dy_out, mode, which, eps, link_c, link_k, ground, friction[1])
 
@@ -439,7 +443,9 @@ def advance(
         t_target = t_end if step == n_steps else t_start + step * (span / n_steps)
         while t < t_target:
             h = t_target - t
-            rk_step(y, k1, h, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, stages, y1)
+            rk_step(
+                y, k1, h, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, stages, y1
+            )
             vector_field(y1, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, f1)
             theta, which = _earliest_event(
                 h, y, k1, y1, f1, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction,
@@ -453,7 +459,10 @@ def advance(
             if n_events >= capacity:
                 return mode, n_events, STATUS_EVENT_LIMIT
             if theta > 0.0:
-                rk_step(y, k1, theta, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, stages, y1)
+                rk_step(
+                    y, k1, theta, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction,
+                    stages, y1,
+                )
                 y[:] = y1
             if theta == 0.0 and mode != 0:
                 # released exactly at break-away but the bit does not move off: stick again

@@ -135,7 +135,8 @@ class SIScale:
 
     def __post_init__(self) -> None:
         for field in fields(self):
-            object.__setattr__(self, field.name, check_positive(field.name, getattr(self, field.name)))
+            value = check_positive(field.name, getattr(self, field.name))
+            object.__setattr__(self, field.name, value)
 
     @property
     def time_unit(self) -> float:

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import Enum
+from enum import StrEnum
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike
 from .parameters import ParameterError, check_non_negative, check_positive
 
 
-class Regime(str, Enum):
+class Regime(StrEnum):
     """Regime labels, as published on the ``regime`` topic."""
 
     BIT_STICKING = "bit_sticking"

@@ -209,4 +209,4 @@ def advance_batch(
 
 def drill_string(n_pipes: int = 1, **overrides: float) -> DrillString:
     """Shortcut: the Table 1 string with ``n_pipes`` pipes and any parameter overridden."""
-    return DrillString(ModelParameters(n_pipes=n_pipes, **overrides))  # type: ignore[arg-type]
+    return DrillString(ModelParameters(n_pipes, **overrides))
