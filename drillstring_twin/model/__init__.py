@@ -5,12 +5,14 @@ Pure numpy/scipy (numba optional); nothing here imports ROS.
 
 from .chain import Chain, disk_names
 from .equilibria import (
+    INITIAL_STATES,
     Equilibrium,
     EquilibriumBranch,
     SpecialPoint,
     equilibria,
     equilibrium_branch,
     hopf_friction_slope,
+    initial_state,
     rotating_state,
     rotation_speeds,
     stable_rotation,
@@ -33,6 +35,7 @@ from .stepper import (
 
 __all__ = [
     "DEFAULT_STEP",
+    "INITIAL_STATES",
     "BatchResult",
     "Chain",
     "DrillString",
@@ -60,6 +63,7 @@ __all__ = [
     "equilibria",
     "equilibrium_branch",
     "hopf_friction_slope",
+    "initial_state",
     "rotating_state",
     "rotation_speeds",
     "simulate",

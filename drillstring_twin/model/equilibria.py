@@ -127,6 +127,38 @@ def sticking_state(system: DrillString, ups: float) -> HybridState:
     return HybridState(y, Mode.STICK)
 
 
+InitialStateName = Literal["rest", "rotating", "sticking"]
+INITIAL_STATES: tuple[InitialStateName, ...] = ("rest", "rotating", "sticking")
+
+
+def initial_state(
+    system: DrillString, point: OperatingPoint, name: InitialStateName
+) -> HybridState:
+    """A named initial state: ``rest`` (no twist, no motion, bit stuck), ``rotating`` (the
+    stable constant-rotation equilibrium ``x_c``) or ``sticking`` (the equilibrium ``x_bs``).
+
+    Raises ParameterError when the named equilibrium does not exist at ``point``.
+    """
+    if name == "rest":
+        n = system.n_disks
+        return HybridState(system.make_state(np.zeros(n - 1), np.zeros(n)), Mode.STICK)
+    if name == "rotating":
+        rotation = stable_rotation(system, point)
+        if rotation is None:
+            raise ParameterError(
+                f"no stable constant rotation exists at ups = {point.ups}, eps = {point.eps}"
+            )
+        return rotation.state.copy()
+    if name == "sticking":
+        if not sticking_exists(system, point):
+            raise ParameterError(
+                f"no sticking equilibrium at ups = {point.ups}, eps = {point.eps}: "
+                f"|ups| exceeds the break-away torque mu_sb eps = {system.params.mu_sb * point.eps}"
+            )
+        return sticking_state(system, point.ups)
+    raise ParameterError(f"initial state must be one of {INITIAL_STATES}, got {name!r}")
+
+
 def sticking_exists(system: DrillString, point: OperatingPoint) -> bool:
     """Whether ``x_bs`` exists: the reaction ``ups`` is within break-away (``<= mu_sb eps``)."""
     return abs(point.ups) <= system.params.mu_sb * point.eps

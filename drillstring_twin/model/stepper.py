@@ -118,6 +118,13 @@ class Trajectory:
         angle = np.asarray(self.system.bit_angle(self.y))
         return float((angle[-1] - angle[index]) / (self.t[-1] - self.t[index]))
 
+    def stick_slip_period(self, t_from: float | None = None) -> float:
+        """Mean time between successive stops (slip -> stick events) after ``t_from``
+        (NaN with fewer than two stops): the period of a stick-slip cycle."""
+        start = self.t[0] if t_from is None else t_from
+        stops = [e.time for e in self.events if e.kind == EventKind.STOP and e.time >= start]
+        return float(np.mean(np.diff(stops))) if len(stops) >= 2 else float("nan")
+
     def bit_torque(self) -> FloatArray:
         """Torque on bit at the samples (friction in slip, reaction in stick)."""
         return np.array(

@@ -1,0 +1,78 @@
+"""Figures shared by the command line and the bag tools (matplotlib, Agg backend)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+REGIME_COLOURS = {
+    "constant_rotation": "#cfe8cf",
+    "stick_slip": "#f6d6b8",
+    "bit_sticking": "#f4b6b6",
+    "transient": "#e6e6e6",
+}
+DISK_COLOURS = {
+    "rotary_table": "black",
+    "pipe": "tab:blue",
+    "collar": "tab:red",
+    "bit": "tab:green",
+}
+
+
+def _disk_colour(name: str) -> str:
+    return DISK_COLOURS.get(name, DISK_COLOURS["pipe"] if name.startswith("pipe") else "grey")
+
+
+def time_response(
+    path: str | Path,
+    time: ArrayLike,
+    speeds: Mapping[str, ArrayLike],
+    bit_torque: ArrayLike,
+    static_torque: float | ArrayLike,
+    *,
+    time_label: str = "nondimensional time",
+    speed_label: str = "angular speed",
+    torque_label: str = "torque on bit",
+    regimes: Sequence[tuple[float, float, str]] = (),
+    title: str = "",
+) -> Path:
+    """Fig. 3-style time responses: disk speeds above, torque on bit and the static friction
+    level (dashed) below; optional regime bands ``(start, end, label)`` shaded behind."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = np.asarray(time, dtype=float)
+    figure, (upper, lower) = plt.subplots(2, 1, sharex=True, figsize=(9, 6))
+    for start, end, label in regimes:
+        for axis in (upper, lower):
+            axis.axvspan(start, end, color=REGIME_COLOURS.get(label, "#eeeeee"), lw=0)
+    for name, values in speeds.items():
+        upper.plot(t, np.asarray(values, dtype=float), color=_disk_colour(name), lw=1.0, label=name)
+    upper.set_ylabel(speed_label)
+    upper.legend(loc="upper right", fontsize="small", ncol=len(speeds))
+    torque = np.asarray(bit_torque, dtype=float)
+    lower.plot(t, torque, color="tab:green", lw=1.0, label="torque on bit")
+    static = np.broadcast_to(np.asarray(static_torque, dtype=float), t.shape)
+    lower.plot(t, static, "k--", lw=0.8, label="static friction mu_sb eps")
+    lower.set_ylabel(torque_label)
+    lower.set_xlabel(time_label)
+    lower.legend(loc="upper right", fontsize="small")
+    if regimes:
+        handles = [
+            matplotlib.patches.Patch(color=REGIME_COLOURS.get(label, "#eeeeee"), label=label)
+            for label in dict.fromkeys(label for _, _, label in regimes)
+        ]
+        upper.legend(handles=[*upper.get_legend_handles_labels()[0], *handles], fontsize="small")
+    if title:
+        upper.set_title(title)
+    figure.tight_layout()
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(target, dpi=120)
+    plt.close(figure)
+    return target
