@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
-# The main job: a default simulation, plotted and summarised under out/.
-# Extra arguments are passed on to `drillstring-twin simulate`.
+# The main job: the simulator node plus the default scenario (config/scenarios/default.yaml)
+# as ROS 2 processes, about a minute of wall time; prints the regimes the twin passed
+# through and writes out/scenario_summary.json. Extra arguments go to the main job
+# (python -m drillstring_twin.nodes.main_job --help), e.g. --scenario wob_steps.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")"
 # shellcheck source=scripts/bootstrap.sh
 source scripts/bootstrap.sh
 
 mkdir -p out
-exec drillstring-twin simulate --n 1 --eps 174.72 --ups 129.42 --t-end 200 --initial rest \
-    --plot out/default_run.png --json out/default_run.json "$@"
+exec python -P -m drillstring_twin.nodes.main_job --summary-json out/scenario_summary.json "$@"

@@ -52,11 +52,16 @@ setup(
     packages=find_packages(exclude=["test", "test.*"]),
     data_files=[(target, files) for target, files in _data_files if files],
     install_requires=["setuptools"],
+    # analysis sweeps on a Dask cluster (drillstring_twin.analysis.parallel)
+    extras_require={"dask": ["dask[distributed]==2026.11.0"]},
     zip_safe=True,
     entry_points={
         "console_scripts": [
             "drillstring-twin = drillstring_twin.cli:main",
             "recorder = drillstring_twin.nodes.recorder:main",
+            "simulator = drillstring_twin.nodes.simulator:main",
+            "scenario = drillstring_twin.nodes.scenario:main",
+            "advisor = drillstring_twin.nodes.advisor:main",
         ],
     },
 )

@@ -1,4 +1,4 @@
-"""The ``drillstring-twin`` command line: offline simulation and equilibrium sweeps.
+"""The ``drillstring-twin`` command line: simulation, equilibria, bifurcation analysis, bags.
 
 Every subcommand keeps the forms documented in the README, since others script them.
 Exit codes: 0 success, 1 computation failed, 2 bad arguments.
@@ -15,6 +15,9 @@ from pathlib import Path
 from typing import Any
 
 from . import model
+from .analysis import cli as analysis_cli
+from .analysis import cli_regions
+from .bags import cli as bag_cli
 from .model import (
     INITIAL_STATES,
     DrillString,
@@ -191,6 +194,10 @@ def build_parser() -> argparse.ArgumentParser:
     eq.add_argument("--range", type=float, nargs=2, metavar=("A", "B"), required=True)
     eq.add_argument("--json", metavar="FILE", help="write the points as JSON ('-': stdout)")
     eq.set_defaults(func=_run_equilibria)
+
+    analysis_cli.register_cli(commands)  # bifurcation, reproduce
+    cli_regions.register_cli(commands)  # boundaries, basins
+    bag_cli.register_cli(commands)  # bag info|plot|repair|replay
     return parser
 
 

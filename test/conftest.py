@@ -17,8 +17,11 @@ from __future__ import annotations
 
 import itertools
 import os
+import shutil
+import subprocess
 import sys
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -57,3 +60,76 @@ def repo_root() -> Path:
 def venv_bin() -> Path:
     """The bin directory of the running interpreter's environment (sys.prefix/bin)."""
     return Path(sys.prefix) / "bin"
+
+
+PACKAGE = "drillstring_twin"
+# What colcon needs to build the package from a source checkout.
+PACKAGE_FILES = ("package.xml", "setup.py", "setup.cfg", "README.md")
+PACKAGE_DIRS = ("resource", PACKAGE, "config")
+
+
+@dataclass(frozen=True)
+class ColconBuild:
+    """Outcome of ``colcon build`` of a copy of the package sources."""
+
+    root: Path
+    returncode: int
+    output: str
+
+    @property
+    def prefix(self) -> Path:
+        """The package's install prefix, ``install/drillstring_twin``."""
+        return self.root / "install" / PACKAGE
+
+    def environment(self) -> dict[str, str]:
+        """os.environ plus what sourcing the install tree would set for Python and ament."""
+        env = dict(os.environ)
+        site_packages = sorted(self.prefix.glob("lib/python3*/site-packages"))
+        assert len(site_packages) == 1, site_packages
+        for name, entry in (("PYTHONPATH", site_packages[0]), ("AMENT_PREFIX_PATH", self.prefix)):
+            env[name] = os.pathsep.join([str(entry), *filter(None, [os.environ.get(name)])])
+        return env
+
+
+def _copy_package_sources(repo_root: Path, destination: Path) -> None:
+    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info")
+    destination.mkdir(parents=True)
+    for name in PACKAGE_FILES:
+        shutil.copy2(repo_root / name, destination / name)
+    for name in PACKAGE_DIRS:
+        shutil.copytree(repo_root / name, destination / name, ignore=ignore)
+
+
+@pytest.fixture(scope="session")
+def colcon_build(repo_root: Path, tmp_path_factory: pytest.TempPathFactory) -> ColconBuild:
+    """One ``colcon build`` per test session, shared by the tests of the install tree."""
+    colcon = Path(sys.executable).parent / "colcon"
+    assert colcon.is_file(), f"colcon is not installed next to {sys.executable}"
+    root = tmp_path_factory.mktemp("colcon")
+    source = root / "src"
+    _copy_package_sources(repo_root, source / PACKAGE)
+    env = dict(os.environ)
+    env["COLCON_HOME"] = str(root / "colcon_home")  # no user defaults or mixins
+    build = subprocess.run(
+        [
+            str(colcon),
+            "--log-base",
+            str(root / "log"),
+            "build",
+            "--base-paths",
+            str(source),
+            "--build-base",
+            str(root / "build"),
+            "--install-base",
+            str(root / "install"),
+            "--event-handlers",
+            "console_direct+",
+        ],
+        cwd=root,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    return ColconBuild(root, build.returncode, build.stdout + build.stderr)

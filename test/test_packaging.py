@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import importlib.metadata
-import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 from xml.etree import ElementTree
 
 import pytest
+from conftest import ColconBuild
 
 PACKAGE = "drillstring_twin"
 EXECUTABLE = "drillstring-twin"
@@ -31,10 +30,6 @@ REQUIRED_EXEC_DEPENDS = {
     "python3-matplotlib",
     "python3-numba",
 }
-
-# What colcon needs to build the package from a source checkout.
-PACKAGE_FILES = ("package.xml", "setup.py", "setup.cfg", "README.md")
-PACKAGE_DIRS = ("resource", PACKAGE, "config")
 
 
 def _parse_package_xml(path: Path) -> ElementTree.Element:
@@ -81,67 +76,20 @@ def test_installed_share_files(repo_root: Path, monkeypatch: pytest.MonkeyPatch)
     assert share.resolve() == (prefix / "share" / PACKAGE).resolve()
 
 
-def _copy_package_sources(repo_root: Path, destination: Path) -> None:
-    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info")
-    destination.mkdir(parents=True)
-    for name in PACKAGE_FILES:
-        shutil.copy2(repo_root / name, destination / name)
-    for name in PACKAGE_DIRS:
-        shutil.copytree(repo_root / name, destination / name, ignore=ignore)
+def test_colcon_build(colcon_build: ColconBuild) -> None:
+    assert colcon_build.returncode == 0, colcon_build.output
 
-
-def test_colcon_build(repo_root: Path, tmp_path: Path) -> None:
-    colcon = Path(sys.executable).parent / "colcon"
-    assert colcon.is_file(), f"colcon is not installed next to {sys.executable}"
-    source = tmp_path / "src"
-    _copy_package_sources(repo_root, source / PACKAGE)
-    install = tmp_path / "install"
-
-    env = dict(os.environ)
-    env["COLCON_HOME"] = str(tmp_path / "colcon_home")  # no user defaults or mixins
-    build = subprocess.run(
-        [
-            str(colcon),
-            "--log-base",
-            str(tmp_path / "log"),
-            "build",
-            "--base-paths",
-            str(source),
-            "--build-base",
-            str(tmp_path / "build"),
-            "--install-base",
-            str(install),
-            "--event-handlers",
-            "console_direct+",
-        ],
-        cwd=tmp_path,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=600,
-        check=False,
-    )
-    assert build.returncode == 0, build.stdout + build.stderr
-
-    prefix = install / PACKAGE
+    prefix = colcon_build.prefix
     marker = prefix / "share" / "ament_index" / "resource_index" / "packages" / PACKAGE
     assert marker.is_file()
     assert (prefix / "share" / PACKAGE / "package.xml").is_file()
     executable = prefix / "lib" / PACKAGE / EXECUTABLE
     assert executable.is_file(), f"no {executable}"
 
-    site_packages = sorted(prefix.glob("lib/python3*/site-packages"))
-    assert len(site_packages) == 1, site_packages
-    env["PYTHONPATH"] = os.pathsep.join(
-        [str(site_packages[0]), *filter(None, [os.environ.get("PYTHONPATH")])]
-    )
-    env["AMENT_PREFIX_PATH"] = os.pathsep.join(
-        [str(prefix), *filter(None, [os.environ.get("AMENT_PREFIX_PATH")])]
-    )
     result = subprocess.run(
         [str(executable), "--help"],
-        cwd=tmp_path,
-        env=env,
+        cwd=colcon_build.root,
+        env=colcon_build.environment(),
         capture_output=True,
         text=True,
         timeout=120,

@@ -158,7 +158,7 @@ class DrillString:
         p = self.params
         speed = float(self.bit_speed(y))
         return int(mode) * float(
-            kernel.friction_magnitude(speed, eps, p.mu_cb, p.mu_sb, p.friction_decay)
+            kernel.friction_magnitude(abs(speed), eps, p.mu_cb, p.mu_sb, p.friction_decay)
         )
 
     def link_torques(self, y: FloatArray) -> FloatArray:

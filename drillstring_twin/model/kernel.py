@@ -73,9 +73,10 @@ def state_size(n_disks: int) -> int:
 
 
 @jit
-def friction_magnitude(speed: float, eps: float, mu_c: float, mu_s: float, decay: float) -> float:
-    """``[mu_cb + (mu_sb - mu_cb) exp(-a |w|)] eps``: the slip friction of eq. (4) and (6)."""
-    return (mu_c + (mu_s - mu_c) * math.exp(-decay * abs(speed))) * eps
+def friction_magnitude(slip: float, eps: float, mu_c: float, mu_s: float, decay: float) -> float:
+    """``[mu_cb + (mu_sb - mu_cb) exp(-a s)] eps``: the slip friction of eq. (4) and (6) at the
+    slip speed ``s = mode * w_b`` (``|w_b|`` in slip; smooth, not kinked, through ``s = 0``)."""
+    return (mu_c + (mu_s - mu_c) * math.exp(-decay * slip)) * eps
 
 
 @jit
@@ -108,7 +109,10 @@ def vector_field(
     w_b = y[w0 + n - 1]
     bit_friction = 0.0
     if mode != 0:
-        bit_friction = mode * friction_magnitude(w_b, eps, friction[0], friction[1], friction[2])
+        # eq. (4) continued smoothly past w_b = 0 (mode * w_b, not |w_b|): the Runge-Kutta
+        # stages of the step that holds a stop event must not straddle the kink of |w_b|
+        slip = mode * w_b
+        bit_friction = mode * friction_magnitude(slip, eps, friction[0], friction[1], friction[2])
     transmitted = 0.0  # torque of the link above the current disk
     dissipation = 0.0
     for i in range(n):

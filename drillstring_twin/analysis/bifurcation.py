@@ -1,0 +1,369 @@
+"""One-parameter bifurcation diagrams of the drill string (Fig. 4, 6 and 7 of the paper).
+
+For a path (``n`` pipes, ``vary`` eps or ups, the other command fixed, a range) the diagram
+holds the constant-rotation and sticking equilibria with H, F1 and BEB
+(:func:`..model.equilibrium_branch`), the torsional oscillations continued from H until
+they graze (GR-SL), and the stick-slip cycles continued from the grazing orbit (or from a
+simulated cycle) through their folds to where they end. Every point carries the eq. (9)
+measure (mean bit speed) and its stability; the special points are H, F1, BEB, GR-SL, the
+fold F2 ending the stable stick-slip cycles, other folds of cycles F, torus TR and period
+doubling PD.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path as FilePath
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..model import DrillString, ParameterError, equilibrium_branch
+from .continuation import Branch, Progress
+from .periodic import (
+    OrbitError,
+    OrbitOptions,
+    Path,
+    Seed,
+    SweepParameter,
+    grazing_point,
+    grazing_seed,
+    simulation_seed,
+    stable_fold,
+    stick_slip_branch,
+    torsional_branch,
+)
+
+FloatArray = NDArray[np.float64]
+
+DIAGRAM_POINT_TYPES = ("H", "F1", "BEB", "F2", "F", "GR-SL", "TR", "PD")
+
+
+@dataclass(frozen=True)
+class DiagramBranch:
+    """A branch of the diagram: parameter values, eq. (9) measure and stability per point."""
+
+    name: str  # rotation, sticking, torsional, stick_slip
+    param: FloatArray
+    measure: FloatArray
+    stable: NDArray[np.bool_]
+    message: str = ""
+
+
+@dataclass(frozen=True)
+class DiagramPoint:
+    """A special point of the diagram on branch ``branch``."""
+
+    type: str
+    param: str
+    value: float
+    measure: float
+    branch: str
+    refined: bool = True
+
+
+@dataclass
+class BifurcationDiagram:
+    """All branches and special points of one path."""
+
+    n_pipes: int
+    vary: SweepParameter
+    fixed: float
+    bounds: tuple[float, float]
+    branches: list[DiagramBranch] = field(default_factory=list)
+    points: list[DiagramPoint] = field(default_factory=list)
+    messages: list[str] = field(default_factory=list)
+    interrupted: bool = False
+    continuation_branches: dict[str, Branch] = field(default_factory=dict)
+
+    def point_values(self, kind: str) -> list[float]:
+        """Parameter values of the special points of one type, ascending."""
+        return sorted(p.value for p in self.points if p.type == kind)
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON document of the ``bifurcation`` command."""
+        fixed_name = "ups" if self.vary == "eps" else "eps"
+        return {
+            "n_pipes": self.n_pipes,
+            "vary": self.vary,
+            fixed_name: self.fixed,
+            "range": list(self.bounds),
+            "measure": "mean bit speed over a period, eq. (9) (nondimensional)",
+            "branches": [
+                {
+                    "name": b.name,
+                    "message": b.message,
+                    "points": [
+                        {"param": float(x), "measure": float(y), "stable": bool(s)}
+                        for x, y, s in zip(b.param, b.measure, b.stable, strict=True)
+                    ],
+                }
+                for b in self.branches
+            ],
+            "points": [
+                {
+                    "type": p.type, "param": p.param, "value": p.value, "measure": p.measure,
+                    "branch": p.branch, "refined": p.refined,
+                }
+                for p in self.points
+            ],
+            "messages": self.messages,
+            "interrupted": self.interrupted,
+        }
+
+
+def _periodic_branch(name: str, branch: Branch) -> DiagramBranch:
+    return DiagramBranch(
+        name,
+        branch.params,
+        branch.monitor("measure") if branch.points else np.zeros(0),
+        np.array([bool(p.stable) for p in branch.points], dtype=bool),
+        branch.message,
+    )
+
+
+def _periodic_points(name: str, branch: Branch) -> list[DiagramPoint]:
+    """Special points of a periodic branch in the diagram's vocabulary (F2 named)."""
+    f2 = stable_fold(branch)
+    points = []
+    for special in branch.special_points:
+        label = special.type
+        if label == "F" and special is f2:
+            label = "F2"
+        if label not in DIAGRAM_POINT_TYPES:
+            continue  # segment-structure ends (GR, BA) are reported as branch messages
+        points.append(
+            DiagramPoint(
+                label, special.param, special.value, float(special.monitors["measure"]), name,
+                special.refined,
+            )
+        )
+    return points
+
+
+def _check_bounds(bounds: Sequence[float]) -> tuple[float, float]:
+    if len(bounds) != 2:
+        raise ParameterError(f"the range must be two numbers, got {bounds}")
+    low, high = sorted(float(b) for b in bounds)
+    if not (math.isfinite(low) and math.isfinite(high)) or low == high or low < 0.0:
+        raise ParameterError(f"the range must be two different finite numbers >= 0, got {bounds}")
+    return low, high
+
+
+def bifurcation_diagram(
+    system: DrillString,
+    vary: SweepParameter,
+    fixed: float,
+    bounds: Sequence[float],
+    *,
+    orbit_options: OrbitOptions | None = None,
+    progress: Progress | None = None,
+) -> BifurcationDiagram:
+    """The full one-parameter diagram of a path; Ctrl-C returns the part computed so far
+    (``interrupted`` is then set)."""
+    path = Path(vary, fixed)
+    window = _check_bounds(bounds)
+    diagram = BifurcationDiagram(system.params.n_pipes, vary, path.fixed, window)
+    try:
+        _equilibria(system, path, window, diagram)
+        _orbits(system, path, window, diagram, orbit_options, progress)
+    except KeyboardInterrupt:
+        diagram.interrupted = True
+        diagram.messages.append("interrupted")
+    diagram.points.sort(key=lambda p: p.value)
+    return diagram
+
+
+def _equilibria(
+    system: DrillString, path: Path, window: tuple[float, float], diagram: BifurcationDiagram
+) -> None:
+    equilibria = equilibrium_branch(system, path.vary, path.fixed, window, n_samples=600)
+    rotation = equilibria.rotation
+    diagram.branches.append(
+        DiagramBranch("rotation", rotation[:, 0], rotation[:, 1], rotation[:, 2] > 0.5)
+    )
+    sticking = equilibria.sticking
+    diagram.branches.append(
+        DiagramBranch(
+            "sticking", sticking[:, 0], np.zeros(sticking.shape[0]), sticking[:, 1] > 0.5
+        )
+    )
+    for special in equilibria.special_points:
+        branch = "sticking" if special.type == "BEB" else "rotation"
+        diagram.points.append(
+            DiagramPoint(special.type, special.param, special.value, special.speed, branch)
+        )
+
+
+def _orbits(
+    system: DrillString,
+    path: Path,
+    window: tuple[float, float],
+    diagram: BifurcationDiagram,
+    orbit_options: OrbitOptions | None,
+    progress: Progress | None,
+) -> None:
+    seed: Seed | None = None
+    try:
+        torsional, problem = torsional_branch(
+            system, path, window, orbit_options=orbit_options, progress=progress
+        )
+    except OrbitError as error:
+        diagram.messages.append(f"torsional oscillations: {error}")
+    else:
+        _record(diagram, "torsional", torsional)
+        grazing = grazing_point(torsional)
+        if grazing is not None:
+            seed = grazing_seed(grazing, problem.m)
+    if diagram.interrupted:
+        return
+    seeds: list[Seed] = []
+    if seed is not None:
+        seeds.append(seed)
+    else:
+        diagram.messages.append("stick-slip: no grazing orbit; starting from a simulated cycle")
+        simulated = _simulated(system, path, diagram)
+        if simulated is not None:
+            seeds += [simulated, Seed(simulated.u, simulated.p, -simulated.direction)]
+        else:
+            diagram.messages.append("stick-slip: no stick-slip cycle found by simulation")
+    for index, start in enumerate(seeds):
+        branch, _ = stick_slip_branch(
+            system, path, window, start, orbit_options=orbit_options, progress=progress
+        )
+        _record(diagram, "stick_slip" if index == 0 else "stick_slip_2", branch)
+        if diagram.interrupted:
+            return
+
+
+def _simulated(system: DrillString, path: Path, diagram: BifurcationDiagram) -> Seed | None:
+    """A simulated stick-slip cycle between BEB and H (the window where it usually lives)."""
+    marks = {p.type: p.value for p in diagram.points}
+    low, high = diagram.bounds
+    a, b = marks.get("BEB", low), marks.get("H", high)
+    for fraction in (0.5, 0.3, 0.7):
+        seed = simulation_seed(system, path, float(np.clip(a + fraction * (b - a), low, high)))
+        if seed is not None:
+            return seed
+    return None
+
+
+def _record(diagram: BifurcationDiagram, name: str, branch: Branch) -> None:
+    diagram.continuation_branches[name] = branch
+    diagram.branches.append(_periodic_branch(name, branch))
+    points = _periodic_points(name, branch)
+    if name != "torsional":
+        # GR-SL is where both periodic branches meet: keep one record of it
+        known = [p.value for p in diagram.points if p.type == "GR-SL"]
+        points = [
+            p for p in points
+            if not (p.type == "GR-SL" and any(abs(p.value - v) < 1e-6 for v in known))
+        ]
+    diagram.points += points
+    diagram.messages.append(f"{name}: {branch.message}")
+    diagram.messages += [f"{name}: {f.reason}" for f in branch.failures]
+    if branch.interrupted:
+        diagram.interrupted = True
+
+
+def plot_diagram(diagram: BifurcationDiagram, path: str | FilePath) -> FilePath:
+    """Fig. 4-style picture: stable branches solid, unstable dashed, special points labelled."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    colours = {
+        "rotation": "black", "sticking": "tab:blue", "stick_slip": "tab:green",
+        "stick_slip_2": "tab:green", "torsional": "tab:red",
+    }
+    figure, axes = plt.subplots(figsize=(9, 6))
+    for branch in diagram.branches:
+        if branch.param.size == 0:
+            continue
+        colour = colours.get(branch.name, "grey")
+        breaks = np.nonzero(np.diff(branch.stable.astype(int)))[0] + 1
+        starts = [0, *breaks.tolist()]
+        ends = [*breaks.tolist(), branch.param.size]
+        for start, end in zip(starts, ends, strict=True):
+            stop = min(end + 1, branch.param.size)  # overlap one point to join the pieces
+            axes.plot(
+                branch.param[start:stop], branch.measure[start:stop], color=colour,
+                linestyle="-" if branch.stable[start] else "--", linewidth=1.6,
+            )
+        axes.plot([], [], color=colour, label=branch.name.replace("_", "-"))
+    labelled: list[tuple[str, float, float]] = []
+    span = max(1e-9, diagram.bounds[1] - diagram.bounds[0])
+    for point in diagram.points:
+        axes.plot(point.value, point.measure, "o", color="black", markersize=4)
+        if any(
+            t == point.type and abs(v - point.value) < 1e-3 * span and abs(m - point.measure) < 0.05
+            for t, v, m in labelled
+        ):
+            continue  # the same point on two branches (BEB): one label
+        labelled.append((point.type, point.value, point.measure))
+        axes.annotate(
+            point.type, (point.value, point.measure), textcoords="offset points",
+            xytext=(4, 6), fontsize=8,
+        )
+    fixed_name = "ups" if diagram.vary == "eps" else "eps"
+    axes.set_xlabel(diagram.vary)
+    axes.set_ylabel("M_wb: mean bit speed, eq. (9)")
+    axes.set_title(
+        f"n = {diagram.n_pipes}, {fixed_name} = {diagram.fixed:g} (stable solid, unstable dashed)"
+    )
+    axes.set_xlim(*diagram.bounds)
+    axes.legend(loc="best", fontsize=8)
+    axes.grid(True, alpha=0.3)
+    target = FilePath(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    figure.tight_layout()
+    figure.savefig(target, dpi=120)
+    plt.close(figure)
+    return target
+
+
+@dataclass(frozen=True)
+class PaperCase:
+    """A one-parameter diagram of the paper with its reported bifurcation values."""
+
+    figure: str
+    n_pipes: int
+    vary: SweepParameter
+    fixed: float
+    bounds: tuple[float, float]
+    checked: dict[str, float]  # H, F1, BEB, F2, GR-SL: within 1 % (MODEL_NOTES.md)
+    reported: dict[str, tuple[float, ...]]  # points on unstable branches, shown only
+
+
+PAPER_CASES = (
+    PaperCase(
+        "Fig. 4", 1, "eps", 129.42, (150.0, 195.0),
+        {"H": 181.39, "F1": 183.21, "BEB": 161.98, "F2": 183.82, "GR-SL": 165.62},
+        {"TR": (), "F": ()},
+    ),
+    PaperCase(
+        "Fig. 6", 10, "eps", 140.0, (150.0, 230.0),
+        {"H": 199.32, "F1": 202.34, "BEB": 175.0, "F2": 199.25, "GR-SL": 178.85},
+        {"TR": (198.87, 196.07, 180.83, 178.94), "F": (177.78,)},
+    ),
+    PaperCase(
+        "Fig. 7", 10, "ups", 180.0, (115.0, 150.0),
+        {"H": 128.95, "F1": 127.25, "BEB": 144.0, "F2": 128.15, "GR-SL": 140.78},
+        {"TR": (139.48, 140.56, 134.01), "F": (141.17, 133.15, 133.78, 134.26)},
+    ),
+)
+"""The targets of MODEL_NOTES.md (the paper's Section 4)."""
+
+
+def checked_value(diagram: BifurcationDiagram, kind: str) -> float | None:
+    """The computed value compared with the paper for one of H, F1, BEB, F2, GR-SL (the
+    BEB of the equilibria; the first point of the type otherwise)."""
+    candidates = [
+        p for p in diagram.points
+        if p.type == kind and (kind != "BEB" or p.branch == "sticking")
+    ]
+    return candidates[0].value if candidates else None

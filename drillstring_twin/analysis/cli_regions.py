@@ -1,0 +1,309 @@
+"""Subcommands ``boundaries``, ``region`` and ``basins`` of the ``drillstring-twin`` command.
+
+``register_cli(subparsers)`` adds them to the main parser (``drillstring_twin/cli.py``);
+``python -m drillstring_twin.analysis.cli_regions`` runs them on their own.
+
+- ``boundaries --n N [N ...] --eps-range A B --out FILE [--plot PNG]``: the Fig. 8 curves,
+  one boundary file per pipe count. With several ``--n`` the ``--out`` (and ``--plot``) path
+  must contain ``{n}``, replaced by each pipe count.
+- ``region --file FILE [FILE ...] --n N --eps E --ups U [--verify]``: region, coexisting
+  attractors and margins (nondimensional and SI) at an operating point; files for other
+  pipe counts are interpolated. ``--verify`` simulates from one proposed initial condition
+  per attractor and prints the attractor each reaches.
+- ``basins --n N --eps E --ups U [--grid NX NY] [--plot PNG] [--json FILE]``: basins of
+  attraction on the slice of :mod:`.basins`.
+
+Long runs print progress on standard error; Ctrl-C stops them, writes what was computed
+(marked as interrupted) and exits with 130.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from ..model import DrillString, ModelParameters, OperatingPoint, ParameterError
+from .basins import (
+    BasinSettings,
+    BasinSlice,
+    compute_basins,
+    default_slice,
+    plot_basins,
+    propose_initial_conditions,
+    reached_attractor,
+)
+from .boundaries import (
+    DEFAULT_SEARCH_FRACTIONS,
+    DEFAULT_STICK_SLIP_SAMPLES,
+    BoundaryOptions,
+    compute_boundaries_for_pipes,
+    interpolate_boundaries,
+    plot_boundaries,
+)
+from .boundary_file import read_boundaries, write_boundaries
+from .parallel import Executor
+
+INTERRUPTED = 130
+
+
+def _progress(done: int, total: int, message: str) -> None:
+    print(f"[{done}/{total}] {message}", file=sys.stderr, flush=True)
+
+
+def _per_pipe_path(template: str, n: int, several: bool, option: str) -> Path:
+    if several and "{n}" not in template:
+        raise ParameterError(f"with several --n, {option} must contain '{{n}}' (got {template!r})")
+    return Path(template.replace("{n}", str(n)))
+
+
+def _executor(args: argparse.Namespace, local: str) -> Executor:
+    return Executor(scheduler=args.scheduler, local=local, workers=args.workers)  # type: ignore[arg-type]
+
+
+def _boundaries_command(args: argparse.Namespace) -> str:
+    parts = ["drillstring-twin boundaries --n", *(str(n) for n in args.n)]
+    parts += ["--eps-range", f"{args.eps_range[0]:g}", f"{args.eps_range[1]:g}"]
+    parts += ["--samples", str(args.samples), "--out", args.out]
+    if args.closed_form_only:
+        parts.append("--closed-form-only")
+    if tuple(args.search_fractions) != DEFAULT_SEARCH_FRACTIONS:
+        parts += ["--search-fractions", *(f"{f:g}" for f in args.search_fractions)]
+    if args.plot:
+        parts += ["--plot", args.plot]
+    return " ".join(parts)
+
+
+def _run_boundaries(args: argparse.Namespace) -> int:
+    several = len(set(args.n)) > 1
+    outputs = {n: _per_pipe_path(args.out, n, several, "--out") for n in args.n}
+    plots = {}
+    if args.plot:
+        plots = {n: _per_pipe_path(args.plot, n, several, "--plot") for n in args.n}
+    options = BoundaryOptions(
+        stick_slip_samples=args.samples,
+        with_stick_slip=not args.closed_form_only,
+        search_fractions=(args.search_fractions[0], args.search_fractions[1]),
+    )
+    started = time.perf_counter()
+    found = compute_boundaries_for_pipes(
+        ModelParameters(), args.n, (args.eps_range[0], args.eps_range[1]), options,
+        _executor(args, "processes"), _progress, _boundaries_command(args),
+    )
+    interrupted = False
+    for n, boundaries in found.items():
+        path = write_boundaries(boundaries, outputs[n])
+        interrupted |= boundaries.provenance.interrupted
+        missing = ", ".join(boundaries.missing_curves) or "none"
+        print(
+            f"n = {n}: wrote {path} (complete: {boundaries.complete}, missing curves: {missing})"
+        )
+        if n in plots:
+            plot_boundaries(boundaries, plots[n], marks=[tuple(m) for m in args.mark])
+            print(f"n = {n}: plot {plots[n]}")
+    print(f"total time {time.perf_counter() - started:.1f} s")
+    return INTERRUPTED if interrupted else 0
+
+
+def _margin_rows(boundaries: Any, eps: float, ups: float) -> list[dict[str, Any]]:
+    scale = boundaries.si_scale
+    rows = []
+    for margin in boundaries.margins(eps, ups):
+        rows.append(
+            {
+                "curve": margin.curve,
+                "ups_margin": _finite(margin.ups_margin),
+                "eps_margin": _finite(margin.eps_margin),
+                "torque_margin_nm": _finite(margin.torque_margin_nm(scale)),
+                "wob_margin_n": _finite(margin.wob_margin_n(scale)),
+            }
+        )
+    return rows
+
+
+def _finite(value: float) -> float | None:
+    return value if math.isfinite(value) else None
+
+
+def _run_region(args: argparse.Namespace) -> int:
+    params = ModelParameters(n_pipes=args.n)
+    sources = [read_boundaries(path, params, match_pipes=False) for path in args.file]
+    boundaries = interpolate_boundaries(sources, args.n)
+    region = boundaries.region(args.eps, args.ups)
+    report: dict[str, Any] = {
+        "n_pipes": args.n,
+        "eps": args.eps,
+        "ups": args.ups,
+        "region": region.name,
+        "coexisting_attractors": sorted(region.attractors),
+        "monostable_rotation_ups": boundaries.monostable_rotation_torque(args.eps),
+        "margins": _margin_rows(boundaries, args.eps, args.ups),
+        "interpolation": None
+        if boundaries.interpolation is None
+        else {
+            "from_pipes": list(boundaries.interpolation.from_pipes),
+            "error_bound_ups": boundaries.interpolation.error_bound_ups,
+            "note": boundaries.interpolation.error_bound_note,
+        },
+    }
+    if args.verify:
+        system = DrillString(params)
+        point = OperatingPoint(ups=args.ups, eps=args.eps)
+        proposals = propose_initial_conditions(system, point)
+        report["verification"] = {
+            label: reached_attractor(system, point, state) for label, state in proposals.items()
+        }
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    print(f"n = {args.n}, eps = {args.eps:g}, ups = {args.ups:g}: {region.name}")
+    print(f"  coexisting attractors: {', '.join(sorted(region.attractors)) or 'none'}")
+    print(f"  monostable rotation above ups = {report['monostable_rotation_ups']:.4f}")
+    print("  margins (operating point minus curve): ups at this eps, eps at this ups")
+    for row in report["margins"]:
+        cells = [
+            "n/a" if row[key] is None else f"{row[key]:+.4f}{unit}"
+            for key, unit in (
+                ("ups_margin", ""), ("torque_margin_nm", " N m"),
+                ("eps_margin", ""), ("wob_margin_n", " N"),
+            )
+        ]
+        print(f"    {row['curve']:<5} ups {cells[0]:>10} ({cells[1]:>14})  "
+              f"eps {cells[2]:>10} ({cells[3]:>14})")
+    if boundaries.interpolation is not None:
+        info = boundaries.interpolation
+        print(f"  interpolated from n = {info.from_pipes}, error bound {info.error_bound_ups}")
+    for label, reached in report.get("verification", {}).items():
+        print(f"  proposed start for {label} reaches {reached}")
+    return 0
+
+
+def _run_basins(args: argparse.Namespace) -> int:
+    params = ModelParameters(n_pipes=args.n)
+    system = DrillString(params)
+    point = OperatingPoint(ups=args.ups, eps=args.eps)
+    shape = (args.grid[0], args.grid[1])
+    grid = default_slice(system, point, shape)
+    if args.speed_range or args.twist_range:
+        grid = BasinSlice(
+            tuple(args.speed_range) if args.speed_range else grid.speed_range,
+            tuple(args.twist_range) if args.twist_range else grid.twist_range,
+            shape,
+        )
+    settings = BasinSettings(
+        transient=args.transient, window=args.window, max_step=args.max_step,
+        chunk_size=args.chunk,
+    )
+    result = compute_basins(
+        params, point, grid, settings, _executor(args, "inline"), _progress
+    )
+    for label, fraction in result.fractions().items():
+        print(f"{label:<18} {100.0 * fraction:6.2f} %")
+    print(
+        f"{result.computed_cells} cells in {result.seconds:.1f} s "
+        f"({result.throughput():.0f} trajectory time units per second, {result.executor})"
+    )
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(result.to_document()) + "\n")
+    if args.plot:
+        print(f"plot: {plot_basins(result, args.plot)}")
+    return INTERRUPTED if result.interrupted else 0
+
+
+def _add_parallel_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--scheduler", metavar="ADDRESS",
+        help="run on this Dask distributed scheduler (e.g. tcp://127.0.0.1:8786)",
+    )
+    parser.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
+
+
+def register_cli(subparsers: Any) -> None:
+    """Add ``boundaries``, ``region`` and ``basins`` to the ``drillstring-twin`` parser."""
+    bound = subparsers.add_parser(
+        "boundaries", help="Fig. 8 curves H, F1, BEB, F2, GR-SL in the (eps, ups) plane"
+    )
+    bound.add_argument("--n", type=int, nargs="+", required=True, help="pipe counts")
+    bound.add_argument("--eps-range", type=float, nargs=2, metavar=("A", "B"), required=True)
+    bound.add_argument(
+        "--out", required=True, metavar="FILE",
+        help="boundary file (JSON); with several --n it must contain {n}",
+    )
+    bound.add_argument(
+        "--plot", metavar="PNG", help="Fig. 8 with the regions shaded ({n} as for --out)"
+    )
+    bound.add_argument(
+        "--samples", type=int, default=DEFAULT_STICK_SLIP_SAMPLES,
+        help=f"eps samples of F2 and GR-SL (default {DEFAULT_STICK_SLIP_SAMPLES})",
+    )
+    bound.add_argument(
+        "--search-fractions", type=float, nargs=2, metavar=("A", "B"),
+        default=list(DEFAULT_SEARCH_FRACTIONS),
+        help="search F2/GR-SL for ups in [A, B] x mu_sb eps (default 0.6 1.2)",
+    )
+    bound.add_argument(
+        "--closed-form-only", action="store_true",
+        help="only H, F1 and BEB (the file lists F2 and GR-SL as missing)",
+    )
+    bound.add_argument(
+        "--mark", type=float, nargs=2, action="append", default=[], metavar=("EPS", "UPS"),
+        help="mark a test point on the plot (repeatable)",
+    )
+    _add_parallel_options(bound)
+    bound.set_defaults(func=_run_boundaries)
+
+    region = subparsers.add_parser(
+        "region", help="region, coexisting attractors and margins at an operating point"
+    )
+    region.add_argument("--file", nargs="+", required=True, help="boundary files")
+    region.add_argument("--n", type=int, required=True, help="pipe count (interpolated)")
+    region.add_argument("--eps", type=float, required=True)
+    region.add_argument("--ups", type=float, required=True)
+    region.add_argument(
+        "--verify", action="store_true",
+        help="simulate from a proposed start for each attractor and report what it reaches",
+    )
+    region.add_argument("--json", action="store_true", help="print the report as JSON")
+    region.set_defaults(func=_run_region)
+
+    basins = subparsers.add_parser("basins", help="basins of attraction (Fig. 5)")
+    basins.add_argument("--n", type=int, default=1, help="number of pipes (default 1)")
+    basins.add_argument("--eps", type=float, required=True)
+    basins.add_argument("--ups", type=float, required=True)
+    basins.add_argument("--grid", type=int, nargs=2, default=[60, 40], metavar=("NX", "NY"),
+                        help="cells along speed and twist scale (default 60 40)")
+    basins.add_argument("--speed-range", type=float, nargs=2, metavar=("A", "B"),
+                        help="initial rigid-rotation speeds (default 0 to 2 w_c)")
+    basins.add_argument("--twist-range", type=float, nargs=2, metavar=("A", "B"),
+                        help="initial twist scales (default 0 to 1.5)")
+    basins.add_argument("--transient", type=float, help="default 20 T_slow")
+    basins.add_argument("--window", type=float, help="each of the two windows, default 3 T_slow")
+    basins.add_argument("--max-step", type=float, default=BasinSettings().max_step)
+    basins.add_argument("--chunk", type=int, default=BasinSettings().chunk_size,
+                        help="cells per task")
+    basins.add_argument("--json", metavar="FILE", help="write labels and fractions as JSON")
+    basins.add_argument("--plot", metavar="PNG", help="write the Fig. 5-style picture")
+    _add_parallel_options(basins)
+    basins.set_defaults(func=_run_basins)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run one of these subcommands on its own (``python -m ...cli_regions``)."""
+    parser = argparse.ArgumentParser(prog="drillstring-twin")
+    register_cli(parser.add_subparsers(dest="command", required=True, metavar="COMMAND"))
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (ParameterError, ValueError) as error:
+        print(f"drillstring-twin {args.command}: error: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

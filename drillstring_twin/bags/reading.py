@@ -1,0 +1,224 @@
+"""Reading the twin's bags back with rosbags, with errors that say what to do.
+
+Topics are found by their relative name (``joint_states``) so that a run recorded in a
+namespace (``/rig1/joint_states``) is read the same way; ``namespace`` picks one when a bag
+holds several.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .metadata import METADATA_FILE, BagError
+from .writer import jazzy_typestore
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+JOINT_STATES = "joint_states"
+BIT_TORQUE = "bit_torque"
+REGIME = "regime"
+SURFACE_TORQUE_COMMAND = "cmd/surface_torque"
+WOB_COMMAND = "cmd/wob"
+DIAGNOSTICS = "/diagnostics"
+
+
+def _damaged(path: Path, error: BaseException) -> BagError:
+    return BagError(
+        f"{path}: cannot read the bag: {error}. The file is truncated or corrupt; if the "
+        f"recorder was killed, `drillstring-twin bag repair {path}` recovers every complete "
+        "chunk"
+    )
+
+
+@contextmanager
+def open_bag(path: Path) -> Iterator[Any]:
+    """An open rosbags ``AnyReader`` on a bag directory; BagError if it cannot be read."""
+    from rosbags.highlevel import AnyReader
+
+    if not path.exists():
+        raise BagError(f"{path} does not exist")
+    if path.is_dir() and not (path / METADATA_FILE).is_file():
+        raise BagError(
+            f"{path} has no {METADATA_FILE}: the recording did not end cleanly (was the "
+            f"recorder killed?). `drillstring-twin bag repair {path}` recovers it"
+        )
+    try:
+        reader = AnyReader([path], default_typestore=jazzy_typestore())
+        reader.open()
+    except Exception as error:  # rosbags raises several types for damaged files
+        raise _damaged(path, error) from error
+    try:
+        yield reader
+    finally:
+        reader.close()
+
+
+def iterate(reader: Any, path: Path, connections: list[Any] | None = None) -> Iterator[Any]:
+    """``reader.messages`` (of ``connections``, default all) with damage reported as BagError."""
+    if connections is not None and not connections:
+        return
+    messages = reader.messages(connections=connections or ())
+    while True:
+        try:
+            item = next(messages)
+        except StopIteration:
+            return
+        except Exception as error:  # rosbags raises several types for damaged chunks
+            raise _damaged(path, error) from error
+        yield item
+
+
+def find_connections(reader: Any, name: str, namespace: str | None = None) -> list[Any]:
+    """The connections of topic ``name`` (relative, or absolute when it starts with '/')."""
+    if name.startswith("/"):
+        wanted = {name}
+    elif namespace is not None:
+        wanted = {f"{namespace.rstrip('/')}/{name}"}
+    else:
+        wanted = {c.topic for c in reader.connections if c.topic.endswith(f"/{name}")}
+    if len(wanted) > 1:
+        raise BagError(
+            f"the bag holds several {name} topics ({', '.join(sorted(wanted))}); "
+            "choose one with --namespace"
+        )
+    return [c for c in reader.connections if c.topic in wanted]
+
+
+def _stamp_seconds(message: Any) -> float:
+    return float(message.header.stamp.sec) + 1e-9 * float(message.header.stamp.nanosec)
+
+
+@dataclass
+class JointSeries:
+    """``sensor_msgs/JointState`` samples: log time, header stamp and per-joint values."""
+
+    log_ns: IntArray
+    stamp_s: FloatArray
+    names: list[str]
+    position: FloatArray  # (T, joints)
+    velocity: FloatArray
+    effort: FloatArray
+
+    def tail(self, start: int) -> JointSeries:
+        """The samples from index ``start`` on."""
+        return JointSeries(
+            self.log_ns[start:],
+            self.stamp_s[start:],
+            self.names,
+            self.position[start:],
+            self.velocity[start:],
+            self.effort[start:],
+        )
+
+    def column(self, joint: str) -> int:
+        if joint not in self.names:
+            raise BagError(f"joint_states has no joint {joint!r} (joints: {', '.join(self.names)})")
+        return self.names.index(joint)
+
+
+@dataclass
+class WrenchSeries:
+    """``geometry_msgs/WrenchStamped`` samples of ``bit_torque``."""
+
+    log_ns: IntArray
+    stamp_s: FloatArray
+    torque_z: FloatArray  # N m
+    force_z: FloatArray  # N (the WOB)
+
+
+@dataclass
+class ScalarSeries:
+    """``std_msgs/Float64`` samples (a command) at their log times."""
+
+    log_ns: IntArray
+    value: FloatArray
+
+
+def read_joint_states(reader: Any, path: Path, namespace: str | None = None) -> JointSeries:
+    """Every joint_states message; the joint names must stay the same throughout."""
+    connections = find_connections(reader, JOINT_STATES, namespace)
+    if not connections:
+        raise BagError(f"{path} has no {JOINT_STATES} topic")
+    log, stamps, rows = [], [], []
+    names: list[str] | None = None
+    for connection, log_ns, raw in iterate(reader, path, connections):
+        message = reader.deserialize(raw, connection.msgtype)
+        if names is None:
+            names = list(message.name)
+        elif list(message.name) != names:
+            raise BagError(
+                f"the joints of {connection.topic} change during the bag (a pipe was added or "
+                "removed); this is not supported by the bag tools yet"
+            )
+        log.append(log_ns)
+        stamps.append(_stamp_seconds(message))
+        rows.append((message.position, message.velocity, message.effort))
+    if names is None:
+        raise BagError(f"{path}: {JOINT_STATES} has no messages")
+    return JointSeries(
+        log_ns=np.asarray(log, dtype=np.int64),
+        stamp_s=np.asarray(stamps, dtype=float),
+        names=names,
+        position=np.asarray([row[0] for row in rows], dtype=float),
+        velocity=np.asarray([row[1] for row in rows], dtype=float),
+        effort=np.asarray([row[2] for row in rows], dtype=float),
+    )
+
+
+def read_bit_torque(reader: Any, path: Path, namespace: str | None = None) -> WrenchSeries:
+    """Every bit_torque message."""
+    connections = find_connections(reader, BIT_TORQUE, namespace)
+    if not connections:
+        raise BagError(f"{path} has no {BIT_TORQUE} topic")
+    log, stamps, torque, force = [], [], [], []
+    for connection, log_ns, raw in iterate(reader, path, connections):
+        message = reader.deserialize(raw, connection.msgtype)
+        log.append(log_ns)
+        stamps.append(_stamp_seconds(message))
+        torque.append(message.wrench.torque.z)
+        force.append(message.wrench.force.z)
+    return WrenchSeries(
+        log_ns=np.asarray(log, dtype=np.int64),
+        stamp_s=np.asarray(stamps, dtype=float),
+        torque_z=np.asarray(torque, dtype=float),
+        force_z=np.asarray(force, dtype=float),
+    )
+
+
+def read_scalar(reader: Any, path: Path, name: str, namespace: str | None = None) -> ScalarSeries:
+    """Every ``std_msgs/Float64`` message of topic ``name`` (empty if the topic is absent)."""
+    log, values = [], []
+    for connection, log_ns, raw in iterate(reader, path, find_connections(reader, name, namespace)):
+        log.append(log_ns)
+        values.append(reader.deserialize(raw, connection.msgtype).data)
+    return ScalarSeries(np.asarray(log, dtype=np.int64), np.asarray(values, dtype=float))
+
+
+def read_regimes(reader: Any, path: Path, namespace: str | None = None) -> list[tuple[int, str]]:
+    """Regime changes ``(log time, regime)``: repeated values (the 1 Hz refresh) dropped."""
+    changes: list[tuple[int, str]] = []
+    connections = find_connections(reader, REGIME, namespace)
+    for connection, log_ns, raw in iterate(reader, path, connections):
+        value = str(reader.deserialize(raw, connection.msgtype).data)
+        if not changes or changes[-1][1] != value:
+            changes.append((log_ns, value))
+    return changes
+
+
+def read_diagnostic_values(reader: Any, path: Path, keys: set[str]) -> dict[str, str]:
+    """The last value of each of ``keys`` found in any status of ``/diagnostics``."""
+    found: dict[str, str] = {}
+    for connection, _, raw in iterate(reader, path, find_connections(reader, DIAGNOSTICS)):
+        for status in reader.deserialize(raw, connection.msgtype).status:
+            for item in status.values:
+                if item.key in keys:
+                    found[item.key] = item.value
+    return found

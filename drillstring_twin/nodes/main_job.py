@@ -1,0 +1,225 @@
+"""The main job (``./run.sh``): the simulator plus a scenario, as separate processes.
+
+The simulator starts paused with the scenario's simulator parameters and initial commands;
+the scenario resumes it, plays its profile on simulated time and prints the regimes the
+twin passed through. The real-time factor is chosen so that the profile takes about
+``--wall-time`` seconds. The job ends when every *finishing* process (the scenario) has
+exited; the other processes (the simulator, and whatever is added to :func:`job_processes`,
+e.g. an advisor or a recorder) then get SIGINT. Children's output is forwarded, each line
+prefixed with the process name. Exit status 0 when every process exited with 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO
+
+from .resources import config_file
+from .scenario import ProfileError, ScenarioProfile, resolve_profile
+
+STOP_TIMEOUT_S = 15.0
+"""Wall seconds a process gets to exit after SIGINT before it is terminated."""
+
+
+@dataclass(frozen=True)
+class JobProcess:
+    """A process of the job; the job ends when every ``finishes`` process has exited."""
+
+    name: str
+    argv: list[str]
+    finishes: bool = False
+
+
+def _module(module: str, *ros_args: str) -> list[str]:
+    """``python -P -m drillstring_twin.nodes.<module> --ros-args ...`` (-P: the installed
+    package, not a source tree in the working directory)."""
+    return [sys.executable, "-P", "-m", f"drillstring_twin.nodes.{module}", "--ros-args", *ros_args]
+
+
+def _parameter(name: str, value: bool | int | float | str) -> list[str]:
+    if isinstance(value, bool):
+        text = "true" if value else "false"
+    elif isinstance(value, float):
+        text = repr(value)  # keeps the decimal point: a double stays a double
+    else:
+        text = str(value)
+    return ["-p", f"{name}:={text}"]
+
+
+def simulator_arguments(
+    profile: ScenarioProfile, real_time_factor: float, overrides: Sequence[str]
+) -> list[str]:
+    """``--ros-args`` of the simulator: the config file, the profile's parameters and
+    initial commands, the pacing, and the user's ``name:=value`` overrides (last wins)."""
+    torque, wob = profile.commands_at(0.0)
+    values: dict[str, bool | int | float | str] = {
+        **profile.simulator,
+        "initial_surface_torque_nm": torque,
+        "initial_wob_n": wob,
+        "real_time_factor": real_time_factor,
+        "start_paused": True,
+        "publish_clock": True,
+    }
+    arguments = ["--params-file", str(config_file("simulator.yaml"))]
+    for name, value in values.items():
+        arguments += _parameter(name, value)
+    for override in overrides:
+        arguments += ["-p", override]
+    return arguments
+
+
+def job_processes(
+    profile_path: Path,
+    profile: ScenarioProfile,
+    real_time_factor: float,
+    summary_json: str,
+    simulator_overrides: Sequence[str] = (),
+) -> list[JobProcess]:
+    """The processes of the main job (add new nodes here)."""
+    simulator = simulator_arguments(profile, real_time_factor, simulator_overrides)
+    return [
+        JobProcess("simulator", _module("simulator", *simulator)),
+        JobProcess(
+            "scenario",
+            _module(
+                "scenario",
+                *_parameter("use_sim_time", True),
+                *_parameter("profile", str(profile_path)),
+                *_parameter("summary_json", summary_json),
+            ),
+            finishes=True,
+        ),
+    ]
+
+
+def _forward(prefix: str, stream: IO[str], out: IO[str], lock: threading.Lock) -> None:
+    for line in stream:
+        with lock:
+            out.write(prefix + line)
+            out.flush()
+
+
+def _wait_for_finishers(
+    running: Sequence[tuple[JobProcess, subprocess.Popen[str]]], timeout_s: float, out: IO[str]
+) -> int:
+    """Wait until every finishing process has exited: 0, or 1 on a timeout or early exit."""
+    deadline = time.monotonic() + timeout_s
+    while any(spec.finishes and child.poll() is None for spec, child in running):
+        early = [
+            spec.name for spec, child in running if not spec.finishes and child.poll() is not None
+        ]
+        if early:
+            out.write(f"main job: {', '.join(early)} exited early\n")
+            return 1
+        if time.monotonic() > deadline:
+            out.write(f"main job: timed out after {timeout_s:.0f} s\n")
+            return 1
+        time.sleep(0.1)
+    return 0
+
+
+def run_job(processes: Sequence[JobProcess], timeout_s: float, out: IO[str] = sys.stdout) -> int:
+    """Start the processes, wait for the finishing ones, stop the rest; the exit status."""
+    lock = threading.Lock()
+    running: list[tuple[JobProcess, subprocess.Popen[str]]] = []
+    forwarders = []
+    env = dict(os.environ)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env["PYTHONUNBUFFERED"] = "1"
+    env["RCUTILS_COLORIZED_OUTPUT"] = "0"
+    try:
+        for spec in processes:
+            child = subprocess.Popen(
+                spec.argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
+            )
+            running.append((spec, child))
+            # stdout (reports) as it is; stderr (the ROS log) prefixed with the process name
+            for prefix, stream in (("", child.stdout), (f"[{spec.name}] ", child.stderr)):
+                assert stream is not None
+                forwarder = threading.Thread(
+                    target=_forward, args=(prefix, stream, out, lock), daemon=True
+                )
+                forwarder.start()
+                forwarders.append(forwarder)
+        status = _wait_for_finishers(running, timeout_s, out)
+    except KeyboardInterrupt:
+        out.write("main job: interrupted\n")
+        status = 130
+    finally:
+        for _, child in running:
+            if child.poll() is None:
+                child.send_signal(signal.SIGINT)
+        for spec, child in running:
+            try:
+                child.wait(timeout=STOP_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                out.write(f"main job: {spec.name} did not stop on SIGINT; terminating it\n")
+                child.terminate()
+                child.wait(timeout=STOP_TIMEOUT_S)
+        for forwarder in forwarders:
+            forwarder.join(timeout=2.0)
+    for spec, child in running:
+        if child.returncode != 0:
+            out.write(f"main job: {spec.name} exited with status {child.returncode}\n")
+            status = status or 1
+    return status
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m drillstring_twin.nodes.main_job``: simulator + scenario, regime summary."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--scenario", default="default",
+        help="profile file, or a name in config/scenarios (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--wall-time", type=float, default=60.0,
+        help="aim for this many wall seconds (sets the real-time factor; default %(default)s)",
+    )
+    parser.add_argument(
+        "--real-time-factor", type=float, default=None, help="override the real-time factor"
+    )
+    parser.add_argument(
+        "--summary-json", default="out/scenario_summary.json",
+        help="where the scenario writes its summary ('' for none; default %(default)s)",
+    )
+    parser.add_argument(
+        "-p", "--sim-param", action="append", default=[], metavar="NAME:=VALUE",
+        help="extra simulator parameter (repeatable), e.g. -p publish_rate_hz:=50.0",
+    )
+    options = parser.parse_args(argv)
+    try:
+        path = resolve_profile(options.scenario)
+        profile = ScenarioProfile.load(path)
+    except ProfileError as error:
+        print(f"main job: {error}", file=sys.stderr)
+        return 2
+    if options.real_time_factor is not None:
+        rtf = options.real_time_factor
+    elif options.wall_time > 0:
+        rtf = profile.duration_s / options.wall_time
+    else:
+        parser.error("--wall-time must be > 0")
+    if rtf <= 0:
+        parser.error("the real-time factor must be > 0 (the scenario follows /clock)")
+    print(
+        f"main job: scenario '{profile.name}' ({path}), {profile.duration_s:g} s simulated "
+        f"at real-time factor {rtf:.3g}",
+        flush=True,
+    )
+    processes = job_processes(path, profile, rtf, options.summary_json, options.sim_param)
+    timeout = 3.0 * profile.duration_s / rtf + 120.0
+    return run_job(processes, timeout)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

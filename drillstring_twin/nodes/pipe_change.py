@@ -1,0 +1,45 @@
+"""Changing the number of pipes of a running string, as when a pipe is added at the surface.
+
+Pipes are added and removed at the top, right below the rotary table:
+
+- **Adding** ``k`` pipes: each new pipe turns at the table's speed and its link to the disk
+  above has zero twist; every existing link keeps its twist (the former table-pipe link is
+  now the link below the new pipes). So every existing disk keeps its absolute angle and
+  speed, and each new pipe sits at the table's angle.
+- **Removing** ``k`` pipes (the top ones): their links are merged into one, the table-pipe
+  link of the shorter string, whose twist is the sum of the merged twists. So the remaining
+  disks keep their absolute angles and speeds; the removed pipes' kinetic energy and the
+  elastic energy difference are lost. Removing is the exact inverse of adding.
+
+The bit angle, the mode and the work integrals (the last three state entries, see
+:mod:`drillstring_twin.model.kernel`) carry over unchanged; so does the time.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from drillstring_twin.model import DrillString, HybridState
+
+WORK_INTEGRALS = 3
+"""Number of work integrals at the end of the kernel state."""
+
+
+def change_pipe_count(old: DrillString, state: HybridState, new: DrillString) -> HybridState:
+    """``state`` of ``old`` carried over to ``new`` (another pipe count, see the module doc)."""
+    if state.y.shape != (old.state_size,):
+        raise ValueError(f"state has shape {state.y.shape}, expected ({old.state_size},)")
+    added = new.params.n_pipes - old.params.n_pipes
+    twists = old.twists(state.y)
+    speeds = old.speeds(state.y)
+    if added >= 0:
+        new_twists = np.concatenate([np.zeros(added), twists])
+        new_speeds = np.concatenate([np.full(added + 1, speeds[0]), speeds[1:]])
+    else:
+        removed = -added
+        merged = float(np.sum(twists[: removed + 1]))
+        new_twists = np.concatenate([[merged], twists[removed + 1 :]])
+        new_speeds = np.concatenate([speeds[:1], speeds[removed + 1 :]])
+    y = new.make_state(new_twists, new_speeds, float(old.bit_angle(state.y)))
+    y[-WORK_INTEGRALS:] = state.y[-WORK_INTEGRALS:]
+    return HybridState(y, state.mode, state.time)

@@ -1,0 +1,371 @@
+"""The simulator node's parameters: one table of specifications and their validation.
+
+Each :class:`ParameterSpec` is the single source of a parameter's name, default, unit,
+range and when a change takes effect; the node builds its ROS parameter descriptors from
+it, the README documents it, and :meth:`SimulatorSettings.from_values` validates a full set
+of values against it (plus the model's own checks, :class:`ModelParameters` and
+:class:`SIScale`). Nothing here imports ROS.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from enum import StrEnum
+from typing import Any
+
+import numpy as np
+
+from drillstring_twin.model import (
+    DEFAULT_STEP,
+    DrillString,
+    HybridState,
+    Mode,
+    ModelParameters,
+    OperatingPoint,
+    ParameterError,
+    SIScale,
+    equilibria,
+    stable_rotation,
+    sticking_state,
+)
+
+ParameterValue = bool | int | float | str
+
+
+class Apply(StrEnum):
+    """When an accepted parameter change takes effect."""
+
+    NEXT_STEP = "next step"
+    NEXT_RESET = "next reset"
+    START_UP = "start-up only (read-only)"
+
+
+class InitialState(StrEnum):
+    """Initial states the simulator starts from (and returns to on reset)."""
+
+    REST = "rest"
+    ROTATING = "rotating"
+    STICKING = "sticking"
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """A node parameter: default, unit, inclusive range (numbers) or choices (strings)."""
+
+    name: str
+    default: ParameterValue
+    unit: str
+    description: str
+    low: float | None = None
+    high: float | None = None
+    choices: tuple[str, ...] = ()
+    apply: Apply = Apply.NEXT_STEP
+
+    def refusal(self, value: Any) -> str | None:
+        """Why ``value`` is not acceptable for this parameter (type, range, choice), or None."""
+        reason = self.descriptor_refusal(value)
+        if reason is None and self.choices and value not in self.choices:
+            reason = f"{self.name} must be one of {', '.join(self.choices)}; got {value!r}"
+        return reason
+
+    def descriptor_refusal(self, value: Any) -> str | None:
+        """What the ROS descriptor refuses (type, finite, range), or None."""
+        expected = type(self.default)
+        if type(value) is not expected:  # bool is not int, int is not float (ROS typing)
+            return (
+                f"{self.name} must be of type {expected.__name__}, "
+                f"got {type(value).__name__} {value!r}"
+            )
+        if isinstance(value, float) and not math.isfinite(value):
+            return f"{self.name} must be finite, got {value}"
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            if self.low is not None and value < self.low:
+                return f"{self.name} must be >= {self.low:g}, got {value:g}"
+            if self.high is not None and value > self.high:
+                return f"{self.name} must be <= {self.high:g}, got {value:g}"
+        return None
+
+
+# Default commands: the operating point of Fig. 3 (ups = 129.42, eps = 174.72) in SI units
+# with the default SIScale (24.658 N m and 158.49 N per nondimensional unit).
+DEFAULT_SURFACE_TORQUE_NM = 3191.2
+DEFAULT_WOB_N = 27692.2
+
+_MODEL_UNITS = {
+    "n_pipes": "pipes",
+    "friction_decay": "1 per unit of nondimensional speed",
+}
+_MODEL_DESCRIPTIONS = {
+    "n_pipes": "number of drill pipes between the rotary table and the collar",
+    "gamma_p": "pipe inertia / rotary-table inertia (Table 1)",
+    "gamma_r": "collar inertia / rotary-table inertia (Table 1)",
+    "gamma_b": "bit inertia / rotary-table inertia (Table 1)",
+    "zeta_r": "pipe-collar link damping (Table 1)",
+    "zeta_b": "collar-bit link damping (Table 1)",
+    "zeta_rt": "rotary-table damping to ground (Table 1)",
+    "zeta_rb": "bit damping to ground (Table 1)",
+    "beta_p": "pipe link stiffness (Table 1)",
+    "beta_r": "pipe-collar link stiffness (Table 1)",
+    "beta_b": "collar-bit link stiffness (Table 1)",
+    "mu_cb": "Coulomb (kinetic) friction coefficient of the bit, eq. (4) (Table 1)",
+    "mu_sb": "static friction coefficient of the bit, eq. (4) (Table 1)",
+    "friction_decay": "friction decay rate a in exp(-a |w|), eq. (4); see MODEL_NOTES",
+}
+_MODEL_HIGH = {"n_pipes": 200.0, "mu_cb": 10.0, "mu_sb": 10.0, "friction_decay": 100.0}
+
+_SCALE_UNITS = {"table_inertia": "kg m^2", "pipe_damping": "N m s/rad", "bit_radius": "m"}
+_SCALE_DESCRIPTIONS = {
+    "table_inertia": "J0, rotary-table inertia: the SI inertia scale",
+    "pipe_damping": "c_p, pipe link damping: the SI damping scale",
+    "bit_radius": "R_b, bit radius: converts WOB to the torque scale",
+}
+_SCALE_RANGE = {
+    "table_inertia": (1e-3, 1e7),
+    "pipe_damping": (1e-3, 1e7),
+    "bit_radius": (1e-3, 10.0),
+}
+
+
+def _model_specs() -> list[ParameterSpec]:
+    defaults = ModelParameters()
+    specs = []
+    for field in fields(ModelParameters):
+        default = getattr(defaults, field.name)
+        specs.append(
+            ParameterSpec(
+                field.name,
+                default,
+                _MODEL_UNITS.get(field.name, "1 (nondimensional)"),
+                _MODEL_DESCRIPTIONS[field.name],
+                low=1 if field.name == "n_pipes" else 0.0,
+                high=_MODEL_HIGH.get(field.name, 1000.0),
+            )
+        )
+    return specs
+
+
+def _scale_specs() -> list[ParameterSpec]:
+    defaults = SIScale()
+    return [
+        ParameterSpec(
+            field.name,
+            float(getattr(defaults, field.name)),
+            _SCALE_UNITS[field.name],
+            _SCALE_DESCRIPTIONS[field.name],
+            *_SCALE_RANGE[field.name],
+        )
+        for field in fields(SIScale)
+    ]
+
+
+_NODE_SPECS = [
+    ParameterSpec(
+        "integration_step", DEFAULT_STEP, "1 (nondimensional time)",
+        "largest integration step of the model's stepper (Stepper max_step)", 1e-6, 0.1,
+    ),
+    ParameterSpec(
+        "publish_rate_hz", 100.0, "Hz of simulated time",
+        "state publishing rate; the model advances one publish interval per step", 1.0, 10000.0,
+    ),
+    ParameterSpec(
+        "real_time_factor", 1.0, "1",
+        "simulated seconds per wall second; 0 = as fast as possible", 0.0, 10000.0,
+    ),
+    ParameterSpec("publish_clock", True, "-", "publish /clock (simulated time)"),
+    ParameterSpec(
+        "start_paused", False, "-", "start paused (resume with ~/pause false)",
+        apply=Apply.START_UP,
+    ),
+    ParameterSpec(
+        "initial_state", InitialState.REST.value, "-",
+        "state at start and reset: rest, rotating (the stable constant rotation at the "
+        "initial commands) or sticking (the bit-sticking equilibrium)",
+        choices=tuple(s.value for s in InitialState), apply=Apply.NEXT_RESET,
+    ),
+    ParameterSpec(
+        "initial_surface_torque_nm", DEFAULT_SURFACE_TORQUE_NM, "N m",
+        "surface torque command at start and reset", -1e6, 1e6, apply=Apply.NEXT_RESET,
+    ),
+    ParameterSpec(
+        "initial_wob_n", DEFAULT_WOB_N, "N",
+        "weight-on-bit command at start and reset", 0.0, 1e7, apply=Apply.NEXT_RESET,
+    ),
+    ParameterSpec(
+        "min_surface_torque_nm", 0.0, "N m",
+        "smallest accepted surface torque command", -1e6, 1e6,
+    ),
+    ParameterSpec(
+        "max_surface_torque_nm", 20000.0, "N m",
+        "largest accepted surface torque command", -1e6, 1e6,
+    ),
+    ParameterSpec("min_wob_n", 0.0, "N", "smallest accepted WOB command", 0.0, 1e7),
+    ParameterSpec("max_wob_n", 150000.0, "N", "largest accepted WOB command", 0.0, 1e7),
+    ParameterSpec(
+        "regime_window_s", 20.0, "s of simulated time",
+        "length of the bit-speed window the regime is classified over", 0.1, 3600.0,
+    ),
+    ParameterSpec(
+        "regime_update_hz", 10.0, "Hz of simulated time",
+        "how often the window is classified (at most publish_rate_hz)", 0.01, 10000.0,
+    ),
+]
+
+PARAMETER_SPECS: dict[str, ParameterSpec] = {
+    spec.name: spec for spec in [*_model_specs(), *_scale_specs(), *_NODE_SPECS]
+}
+"""Every parameter of the simulator node, by name (model, SI scales, node)."""
+
+
+def default_values() -> dict[str, ParameterValue]:
+    """The default value of every parameter."""
+    return {name: spec.default for name, spec in PARAMETER_SPECS.items()}
+
+
+@dataclass(frozen=True)
+class SimulatorSettings:
+    """A validated, consistent set of simulator parameters."""
+
+    model: ModelParameters
+    scale: SIScale
+    integration_step: float
+    publish_rate_hz: float
+    real_time_factor: float
+    publish_clock: bool
+    start_paused: bool
+    initial_state: InitialState
+    initial_surface_torque_nm: float
+    initial_wob_n: float
+    min_surface_torque_nm: float
+    max_surface_torque_nm: float
+    min_wob_n: float
+    max_wob_n: float
+    regime_window_s: float
+    regime_update_hz: float
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, Any]) -> SimulatorSettings:
+        """Validate a complete set of values; raise ParameterError with the reason."""
+        missing = sorted(set(PARAMETER_SPECS) - set(values))
+        if missing:
+            raise ParameterError(f"missing parameters: {', '.join(missing)}")
+        for name, spec in PARAMETER_SPECS.items():
+            reason = spec.refusal(values[name])
+            if reason is not None:
+                raise ParameterError(reason)
+        model = ModelParameters(**{f.name: values[f.name] for f in fields(ModelParameters)})
+        scale = SIScale(**{f.name: values[f.name] for f in fields(SIScale)})
+        settings = cls(
+            model=model,
+            scale=scale,
+            integration_step=values["integration_step"],
+            publish_rate_hz=values["publish_rate_hz"],
+            real_time_factor=values["real_time_factor"],
+            publish_clock=values["publish_clock"],
+            start_paused=values["start_paused"],
+            initial_state=InitialState(values["initial_state"]),
+            initial_surface_torque_nm=values["initial_surface_torque_nm"],
+            initial_wob_n=values["initial_wob_n"],
+            min_surface_torque_nm=values["min_surface_torque_nm"],
+            max_surface_torque_nm=values["max_surface_torque_nm"],
+            min_wob_n=values["min_wob_n"],
+            max_wob_n=values["max_wob_n"],
+            regime_window_s=values["regime_window_s"],
+            regime_update_hz=values["regime_update_hz"],
+        )
+        settings._check_consistency()
+        return settings
+
+    def _check_consistency(self) -> None:
+        if self.min_surface_torque_nm > self.max_surface_torque_nm:
+            raise ParameterError(
+                f"min_surface_torque_nm ({self.min_surface_torque_nm:g}) must not exceed "
+                f"max_surface_torque_nm ({self.max_surface_torque_nm:g})"
+            )
+        if self.min_wob_n > self.max_wob_n:
+            raise ParameterError(
+                f"min_wob_n ({self.min_wob_n:g}) must not exceed max_wob_n ({self.max_wob_n:g})"
+            )
+        if self.regime_update_hz > self.publish_rate_hz:
+            raise ParameterError(
+                f"regime_update_hz ({self.regime_update_hz:g}) must not exceed "
+                f"publish_rate_hz ({self.publish_rate_hz:g}): the window is sampled at "
+                "the publish rate"
+            )
+        for kind, value in (
+            ("surface_torque", self.initial_surface_torque_nm),
+            ("wob", self.initial_wob_n),
+        ):
+            reason = self.command_refusal(kind, value)
+            if reason is not None:
+                raise ParameterError(f"initial command: {reason}")
+        if self.regime_samples < 2:
+            raise ParameterError(
+                f"regime_window_s ({self.regime_window_s:g} s) must hold at least two "
+                f"samples at publish_rate_hz ({self.publish_rate_hz:g})"
+            )
+        self.initial_hybrid_state(DrillString(self.model))  # raises if it does not exist
+
+    # -- derived quantities ------------------------------------------------------------
+    @property
+    def publish_period_ns(self) -> int:
+        """Publish interval in nanoseconds of simulated time."""
+        return max(1, round(1e9 / self.publish_rate_hz))
+
+    @property
+    def regime_samples(self) -> int:
+        """Number of bit-speed samples in the regime window."""
+        return round(self.regime_window_s * self.publish_rate_hz)
+
+    @property
+    def regime_stride(self) -> int:
+        """Classify the window every this many samples."""
+        return max(1, round(self.publish_rate_hz / self.regime_update_hz))
+
+    def operating_point(self, surface_torque_nm: float, wob_n: float) -> OperatingPoint:
+        """Nondimensional commands from SI ones."""
+        return OperatingPoint(
+            ups=self.scale.torque_from_si(surface_torque_nm), eps=self.scale.wob_from_si(wob_n)
+        )
+
+    def command_refusal(self, kind: str, value: float) -> str | None:
+        """Why a command is refused (not finite, outside the configured limits), or None."""
+        if kind == "surface_torque":
+            low, high, unit = self.min_surface_torque_nm, self.max_surface_torque_nm, "N m"
+        elif kind == "wob":
+            low, high, unit = self.min_wob_n, self.max_wob_n, "N"
+        else:
+            raise ValueError(f"unknown command kind {kind!r}")
+        if not math.isfinite(value):
+            return f"{kind} command {value} is not finite"
+        if kind == "wob" and value < 0.0:
+            return f"wob command {value:g} N is negative"
+        if value < low:
+            return f"{kind} command {value:g} {unit} is below the limit {low:g} {unit}"
+        if value > high:
+            return f"{kind} command {value:g} {unit} is above the limit {high:g} {unit}"
+        return None
+
+    def initial_hybrid_state(self, system: DrillString) -> HybridState:
+        """The configured initial state for ``system`` at the initial commands (time 0)."""
+        point = self.operating_point(self.initial_surface_torque_nm, self.initial_wob_n)
+        if self.initial_state is InitialState.REST:
+            n = system.n_disks
+            return HybridState(system.make_state(np.zeros(n - 1), np.zeros(n)), Mode.STICK)
+        if self.initial_state is InitialState.STICKING:
+            if not any(e.kind == "sticking" for e in equilibria(system, point)):
+                raise ParameterError(
+                    f"initial_state 'sticking': there is no bit-sticking equilibrium at "
+                    f"{self.initial_surface_torque_nm:g} N m, {self.initial_wob_n:g} N "
+                    f"(it needs ups <= mu_sb eps; ups = {point.ups:.5g}, eps = {point.eps:.5g})"
+                )
+            return sticking_state(system, point.ups)
+        equilibrium = stable_rotation(system, point)
+        if equilibrium is None:
+            raise ParameterError(
+                f"initial_state 'rotating': there is no stable constant rotation at "
+                f"{self.initial_surface_torque_nm:g} N m, {self.initial_wob_n:g} N "
+                f"(ups = {point.ups:.5g}, eps = {point.eps:.5g})"
+            )
+        return equilibrium.state

@@ -1,0 +1,348 @@
+"""The advice logic (no ROS): the truth check against the model, margins, recommendation,
+levels, command validation, and the boundary library (interpolation, bad files)."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drillstring_twin.analysis.advice import (
+    Action,
+    AdviceError,
+    AdviceSettings,
+    BoundaryLibrary,
+    Command,
+    Level,
+    Selection,
+    assess,
+    curve_margins,
+    rate_limited,
+    recommend,
+)
+from drillstring_twin.analysis.basins import (
+    BASIN_LABELS,
+    UNRESOLVED,
+    BasinSettings,
+    classify_batch,
+    default_slice,
+)
+from drillstring_twin.analysis.boundaries import (
+    BoundaryOptions,
+    StickSlipSamples,
+    StickSlipTask,
+    compute_boundaries,
+    interpolation_error,
+    stick_slip_samples,
+)
+from drillstring_twin.analysis.boundary_file import write_boundaries
+from drillstring_twin.model import (
+    DrillString,
+    HybridState,
+    Mode,
+    ModelParameters,
+    OperatingPoint,
+    SIScale,
+    rotating_state,
+    stable_rotation,
+    sticking_state,
+)
+from drillstring_twin.model.equilibria import sticking_exists
+
+SCALE = SIScale()
+SETTINGS = AdviceSettings()
+FIG4_UPS = 129.42
+FIG4_TORQUE_NM = SCALE.torque_to_si(FIG4_UPS)  # 3191.2 N m
+STICK_SLIP_POINT = Command(FIG4_TORQUE_NM, SCALE.wob_to_si(174.72))  # Fig. 3: tristable
+
+
+@pytest.fixture(scope="module")
+def shipped(repo_root: Path) -> BoundaryLibrary:
+    """The boundary files the package ships (the advisor's default)."""
+    library = BoundaryLibrary(repo_root / "config" / "boundaries", ModelParameters())
+    assert library.problems == []
+    return library
+
+
+def _command(eps: float, ups: float) -> Command:
+    return Command(SCALE.torque_to_si(ups), SCALE.wob_to_si(eps))
+
+
+# -- truth check: the advisor's attractors are those the model reaches -------------------
+def reached_attractors(n_pipes: int, eps: float, ups: float) -> set[str]:
+    """Attractors the model reaches from a spread of initial conditions (the 6 x 4 slice
+    grid of the basins, Fig. 5) plus slightly perturbed stable equilibria."""
+    system = DrillString(ModelParameters(n_pipes=n_pipes))
+    point = OperatingPoint(ups=ups, eps=eps)
+    states, modes = default_slice(system, point, (6, 4)).initial_states(system, point)
+    extra: list[HybridState] = []
+    rotation = stable_rotation(system, point)
+    if rotation is not None:
+        state = rotating_state(system, rotation.speed, ups)
+        speeds = system.speeds(state.y).copy() * 1.005
+        extra.append(HybridState(system.make_state(system.twists(state.y).copy(), speeds),
+                                 Mode.SLIP_FORWARD))
+    if sticking_exists(system, point):
+        state = sticking_state(system, ups)
+        twists = system.twists(state.y).copy() * 0.998
+        extra.append(HybridState(system.make_state(twists, np.zeros(system.n_disks)),
+                                 Mode.STICK))
+    rows = np.vstack([states, *(s.y[None, :] for s in extra)])
+    row_modes = np.concatenate([modes, np.array([int(s.mode) for s in extra], dtype=np.int64)])
+    outcome = classify_batch(system, point, rows, row_modes, BasinSettings())
+    labels = {BASIN_LABELS[int(code)] for code in outcome.codes}
+    return labels - {UNRESOLVED}
+
+
+FIG4_SWEEP = (  # eps at ups = 129.42, one point inside each region of Fig. 4
+    (155.0, "monostable_rotation", Level.OK),
+    (163.5, "bistable_rotation_sticking", Level.WARN),
+    (170.0, "tristable", Level.WARN),
+    (177.0, "tristable", Level.WARN),
+    (182.7, "bistable_stick_slip_sticking", Level.ERROR),  # rotation impossible
+    (187.0, "monostable_sticking", Level.ERROR),
+)
+
+
+@pytest.mark.parametrize(("eps", "region", "level"), FIG4_SWEEP)
+def test_fig4_sweep_attractors_equal_what_the_model_reaches(
+    shipped: BoundaryLibrary, eps: float, region: str, level: Level
+) -> None:
+    advice = assess(shipped.select(1), SCALE, SETTINGS, _command(eps, FIG4_UPS))
+    assert advice.region == region
+    assert advice.level is level
+    assert set(advice.attractors) == reached_attractors(1, eps, FIG4_UPS)
+
+
+@pytest.mark.parametrize(("eps", "ups"), [(235.0, 168.0), (300.0, 215.0), (368.0, 246.0)])
+def test_paper_points_p1_p3_are_tristable_as_the_model_says(
+    shipped: BoundaryLibrary, eps: float, ups: float
+) -> None:
+    advice = assess(shipped.select(10), SCALE, SETTINGS, _command(eps, ups), "constant_rotation")
+    assert advice.region == "tristable"
+    assert advice.level is Level.WARN
+    assert advice.attractors == ("constant_rotation", "stick_slip", "bit_sticking")
+    assert set(advice.attractors) == reached_attractors(10, eps, ups)
+
+
+# -- margins -----------------------------------------------------------------------------
+def test_margins_agree_with_the_boundaries_and_have_their_signs(shipped: BoundaryLibrary) -> None:
+    boundaries = shipped.select(1).boundaries
+    eps, ups = 174.72, FIG4_UPS
+    fast = {m.curve: m for m in curve_margins(boundaries, SCALE, eps, ups)}
+    reference = {m.curve: m for m in boundaries.margins(eps, ups)}
+    assert set(fast) == set(reference) == {"H", "F1", "BEB", "F2", "GR-SL"}
+    for name, margin in fast.items():
+        assert margin.torque_nm == pytest.approx(reference[name].torque_margin_nm(SCALE), abs=1e-6)
+        assert margin.wob_n == pytest.approx(reference[name].wob_margin_n(SCALE), abs=1e-3)
+    beb = fast["BEB"]  # below the BEB line (sticking possible): negative torque margin
+    assert beb.torque_nm == pytest.approx(FIG4_TORQUE_NM - SCALE.torque_to_si(0.8 * eps))
+    assert beb.torque_nm < 0.0 < beb.wob_n
+    assert beb.wob_n == pytest.approx(SCALE.wob_to_si(eps - ups / 0.8))
+
+
+# -- recommendation ----------------------------------------------------------------------
+def _margins_hold(library: BoundaryLibrary, command: Command, settings: AdviceSettings) -> bool:
+    advice = assess(library.select(1), SCALE, settings, command)
+    return (
+        advice.region == "monostable_rotation"
+        and advice.monostable_margin_nm >= settings.margin_torque_nm - 1e-6
+        and advice.monostable_margin_n >= settings.margin_wob_n - 1e-3
+    )
+
+
+def test_stick_slip_point_raises_the_torque_only_and_by_the_least_amount(
+    shipped: BoundaryLibrary,
+) -> None:
+    advice = assess(shipped.select(1), SCALE, SETTINGS, STICK_SLIP_POINT, "stick_slip")
+    assert advice.region == "tristable" and advice.level is Level.ERROR
+    rec = advice.recommendation
+    assert rec is not None and rec.action is Action.RAISE_TORQUE
+    assert rec.command.wob_n == STICK_SLIP_POINT.wob_n and rec.wob_change_n == 0.0
+    assert rec.torque_change_nm > 0.0
+    assert rec.torque_margin_nm >= SETTINGS.margin_torque_nm - 1e-6
+    assert rec.wob_margin_n >= SETTINGS.margin_wob_n - 1e-3
+    assert _margins_hold(shipped, rec.command, SETTINGS)
+    less = replace(rec.command, surface_torque_nm=rec.command.surface_torque_nm - 1.0)
+    assert not _margins_hold(shipped, less, SETTINGS)
+    assert "raise the surface torque to" in advice.message
+
+
+def test_torque_limit_forces_the_least_wob_reduction(shipped: BoundaryLibrary) -> None:
+    limited = replace(SETTINGS, max_surface_torque_nm=3300.0)
+    rec = recommend(shipped.select(1).boundaries, SCALE, limited, STICK_SLIP_POINT)
+    assert rec.action is Action.RAISE_TORQUE_LOWER_WOB
+    assert rec.command.surface_torque_nm == 3300.0
+    assert rec.command.wob_n < STICK_SLIP_POINT.wob_n
+    assert _margins_hold(shipped, rec.command, limited)
+    more = replace(rec.command, wob_n=rec.command.wob_n + 5.0)
+    assert not _margins_hold(shipped, more, limited)
+
+
+def test_no_command_within_the_limits_is_an_error(shipped: BoundaryLibrary) -> None:
+    limited = replace(SETTINGS, max_surface_torque_nm=1000.0, min_wob_n=20000.0)
+    with pytest.raises(AdviceError, match="no command within the limits"):
+        recommend(shipped.select(1).boundaries, SCALE, limited, STICK_SLIP_POINT)
+    advice = assess(shipped.select(1), SCALE, limited, Command(900.0, 27692.2))
+    assert advice.level is Level.ERROR and advice.recommendation is None
+    assert "no command within the limits" in advice.message
+
+
+def test_monostable_rotation_with_margin_holds_and_is_ok(shipped: BoundaryLibrary) -> None:
+    command = Command(3700.0, 27692.2)
+    advice = assess(shipped.select(1), SCALE, SETTINGS, command, "constant_rotation")
+    assert (advice.region, advice.level) == ("monostable_rotation", Level.OK)
+    assert advice.recommendation is not None
+    assert advice.recommendation.action is Action.HOLD
+    assert advice.recommendation.command == command
+    values = advice.key_values()
+    assert values["coexisting_attractors"] == "constant_rotation"
+    assert values["recommendation"] == "hold"
+    assert float(values["monostable_margin_nm"]) == pytest.approx(
+        3700.0 - SCALE.torque_to_si(0.8 * SCALE.wob_from_si(27692.2)), rel=1e-5
+    )
+
+
+@pytest.mark.parametrize(("observed", "level"), [
+    ("constant_rotation", Level.WARN), ("transient", Level.WARN), ("unknown", Level.WARN),
+    ("stick_slip", Level.ERROR), ("bit_sticking", Level.ERROR),
+])
+def test_level_in_a_multistable_region_follows_the_observed_regime(
+    shipped: BoundaryLibrary, observed: str, level: Level
+) -> None:
+    advice = assess(shipped.select(1), SCALE, SETTINGS, STICK_SLIP_POINT, observed)
+    assert advice.level is level
+    assert advice.key_values()["observed_regime"] == observed
+
+
+def test_rejected_commands_and_uncovered_points_are_errors(shipped: BoundaryLibrary) -> None:
+    advice = assess(shipped.select(1), SCALE, SETTINGS, Command(3700.0, 27692.2),
+                    "constant_rotation", rejected="WOB command -5 N is negative")
+    assert advice.level is Level.ERROR
+    assert advice.message.startswith("command rejected: WOB command -5 N is negative")
+    assert advice.region == "monostable_rotation"  # the last good command is still assessed
+    far = assess(shipped.select(1), SCALE, SETTINGS, Command(3191.2, SCALE.wob_to_si(600.0)))
+    assert far.level is Level.ERROR and "outside the range" in far.message
+    assert far.region == "unknown"
+
+
+@pytest.mark.parametrize(("torque", "wob", "reason"), [
+    (math.nan, 1e4, "not finite"), (3000.0, math.inf, "not finite"),
+    (3000.0, -5.0, "negative"), (25000.0, 1e4, "above the limit"),
+    (-1.0, 1e4, "below the limit"), (3000.0, 2e5, "above the limit"),
+])
+def test_absurd_commands_are_refused(torque: float, wob: float, reason: str) -> None:
+    refusal = SETTINGS.command_refusal(torque, wob)
+    assert refusal is not None and reason in refusal
+    assert SETTINGS.command_refusal(3000.0, 1e4) is None
+
+
+def test_rate_limit_moves_each_axis_by_at_most_its_step() -> None:
+    start, goal = Command(3000.0, 20000.0), Command(3100.0, 19000.0)
+    step = rate_limited(start, goal, 10.0, 500.0)
+    assert step == Command(3010.0, 19500.0)
+    assert rate_limited(Command(3095.0, 19200.0), goal, 10.0, 500.0) == goal
+    with pytest.raises(ValueError, match="torque step"):
+        rate_limited(start, goal, -1.0, 1.0)
+
+
+# -- the boundary library ----------------------------------------------------------------
+def test_interpolated_pipe_count_states_its_error_bound_and_keeps_it(
+    shipped: BoundaryLibrary,
+) -> None:
+    selection = shipped.select(3)
+    assert selection.interpolated
+    assert "between n = 2" in selection.source and "n = 5" in selection.source
+    bound = selection.error_bound_ups
+    assert bound is not None and bound > 0.0
+    advice = assess(selection, SCALE, SETTINGS, STICK_SLIP_POINT, "stick_slip")
+    values = advice.key_values()
+    assert values["interpolated"] == "true"
+    assert float(values["interpolation_error_bound_nm"]) == pytest.approx(
+        SCALE.torque_to_si(bound), rel=1e-5
+    )
+    plain = assess(replace(selection, error_bound_ups=None), SCALE, SETTINGS, STICK_SLIP_POINT)
+    assert advice.recommendation is not None and plain.recommendation is not None
+    assert advice.recommendation.command.surface_torque_nm - (
+        plain.recommendation.command.surface_torque_nm
+    ) == pytest.approx(SCALE.torque_to_si(bound), rel=1e-6)
+
+
+def test_interpolation_bound_holds_against_a_directly_computed_file(
+    shipped: BoundaryLibrary,
+) -> None:
+    """n = 3 lies between the shipped n = 2 and 5, where F2 and GR-SL vary most with n: the
+    stated bound must cover the error against F2/GR-SL computed directly for n = 3."""
+    estimate = shipped.select(3)
+    assert estimate.interpolated and estimate.error_bound_ups is not None
+    params = ModelParameters(n_pipes=3)
+    eps = (160.0, 300.0, 460.0)
+    rows, stopped = stick_slip_samples(StickSlipTask(params, eps, (0.6, 1.2)))
+    assert not stopped and [r.status for r in rows] == ["ok"] * 3
+    closed = compute_boundaries(
+        params, (100.0, 500.0), BoundaryOptions(closed_form_samples=50, with_stick_slip=False)
+    )
+    direct = replace(closed, stick_slip=StickSlipSamples(
+        np.array(eps), np.array([r.f2 for r in rows]), np.array([r.grsl for r in rows]),
+        tuple(r.status for r in rows), tuple(r.message for r in rows), "direct",
+    ))
+    measured = interpolation_error(estimate.boundaries, direct)
+    assert 0.0 < measured <= estimate.error_bound_ups
+
+
+def test_missing_path_and_no_extrapolation(shipped: BoundaryLibrary, tmp_path: Path) -> None:
+    missing = BoundaryLibrary(tmp_path / "nowhere", ModelParameters())
+    assert missing.problems == [f"boundary path {tmp_path / 'nowhere'} does not exist"]
+    with pytest.raises(AdviceError, match="does not exist"):
+        missing.select(1)
+    with pytest.raises(AdviceError, match="no extrapolation"):
+        shipped.select(max(shipped.pipe_counts) + 1)
+
+
+def _closed_form_file(path: Path, **changes: float) -> Path:
+    params = replace(ModelParameters(n_pipes=3), **changes)
+    options = BoundaryOptions(closed_form_samples=50, with_stick_slip=False)
+    return write_boundaries(compute_boundaries(params, (150.0, 200.0), options), path)
+
+
+def test_corrupt_and_mismatched_files_are_listed_and_make_errors(
+    shipped: BoundaryLibrary, tmp_path: Path
+) -> None:
+    shutil.copy(shipped.files[1], tmp_path / "boundaries_n1.json")
+    _closed_form_file(tmp_path / "other_model.json", mu_sb=0.81)
+    text = shipped.files[2].read_text()
+    (tmp_path / "truncated.json").write_text(text[: len(text) // 3])
+    tampered = json.loads(shipped.files[5].read_text())
+    tampered["curves"]["BEB"]["ups"][4] = 1.0
+    (tmp_path / "tampered.json").write_text(json.dumps(tampered))
+    library = BoundaryLibrary(tmp_path, ModelParameters())
+    assert library.pipe_counts == [1]
+    problems = "\n".join(library.problems)
+    assert len(library.problems) == 3
+    assert "other_model.json: computed for other model parameters (mu_sb: file 0.81, " \
+        "expected 0.8)" in problems
+    assert "truncated.json: not valid JSON" in problems
+    assert "tampered.json: content hash mismatch" in problems
+    advice = assess(library.select(1), SCALE, SETTINGS, Command(3700.0, 27692.2),
+                    "constant_rotation", tuple(library.problems))
+    assert advice.level is Level.ERROR and "mu_sb: file 0.81" in advice.message
+    assert advice.region == "monostable_rotation"  # the good file still answers
+
+
+def test_a_library_for_another_model_refuses_every_shipped_file(repo_root: Path) -> None:
+    library = BoundaryLibrary(repo_root / "config" / "boundaries", ModelParameters(mu_cb=0.44))
+    assert library.pipe_counts == []
+    assert all("mu_cb: file 0.45, expected 0.44" in p for p in library.problems)
+    with pytest.raises(AdviceError, match="no usable boundary file"):
+        library.select(1)
+
+
+def test_selection_without_interpolation_is_exact(shipped: BoundaryLibrary) -> None:
+    selection: Selection = shipped.select(10)
+    assert not selection.interpolated and selection.error_bound_ups is None
+    assert selection.source.endswith("boundaries_n10.json")

@@ -1,0 +1,312 @@
+"""The advisor node in-process (own rclpy Context per test, talking over DDS): what the
+advisory says as commands, regime and pipe count change; bad files and absurd commands;
+parameters; and the twin end to end (simulator + scenario + advisor with auto_apply)."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+import rclpy
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, String
+
+from drillstring_twin.analysis.advice import Level
+from drillstring_twin.model import SIScale, disk_names
+from drillstring_twin.nodes.advisor import AdvisorNode
+from drillstring_twin.nodes.interface import COMMAND_QOS, LATCHED_QOS, STATE_QOS
+from drillstring_twin.nodes.scenario import ScenarioNode
+from drillstring_twin.nodes.simulator import SimulatorNode
+
+SCALE = SIScale()
+TORQUE_NM = 3191.2  # ups = 129.42
+WOB_N = 27692.2  # eps = 174.72: tristable, stick-slip from rest (Fig. 3)
+
+ADVISORY_PROBE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+
+class Harness:
+    """A context, an executor, a probe node (publishes inputs, records outputs)."""
+
+    def __init__(self, domain_id: int) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.probe = Node("probe", context=self.context)
+        self.executor.add_node(self.probe)
+        self.advisories: list[dict[str, Any]] = []
+        self.recommended: list[tuple[str, float]] = []
+        self.commands: list[tuple[str, float]] = []
+        self.regimes: list[str] = []
+        self.nodes: list[Node] = []
+        probe = self.probe
+        probe.create_subscription(DiagnosticArray, "advisory", self._on_advisory,
+                                  ADVISORY_PROBE_QOS)
+        for axis in ("surface_torque", "wob"):
+            probe.create_subscription(
+                Float64, f"advisor/recommended_{axis}",
+                lambda m, a=axis: self.recommended.append((a, m.data)), ADVISORY_PROBE_QOS,
+            )
+            probe.create_subscription(
+                Float64, f"cmd/{axis}", lambda m, a=axis: self.commands.append((a, m.data)),
+                COMMAND_QOS,
+            )
+        probe.create_subscription(String, "regime", lambda m: self.regimes.append(m.data),
+                                  LATCHED_QOS)
+        self.torque_pub = probe.create_publisher(Float64, "cmd/surface_torque", COMMAND_QOS)
+        self.wob_pub = probe.create_publisher(Float64, "cmd/wob", COMMAND_QOS)
+        self.regime_pub = probe.create_publisher(String, "regime", LATCHED_QOS)
+        self.joints_pub = probe.create_publisher(JointState, "joint_states", STATE_QOS)
+
+    def _on_advisory(self, message: DiagnosticArray) -> None:
+        status = message.status[0]
+        record: dict[str, Any] = {kv.key: kv.value for kv in status.values}
+        record["level"] = Level(status.level[0])
+        record["message"] = status.message
+        self.advisories.append(record)
+
+    def add(self, node: Node) -> Node:
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def advisor(self, **parameters: Any) -> AdvisorNode:
+        overrides = [Parameter(k, value=v) for k, v in parameters.items()]
+        node = AdvisorNode(context=self.context, parameter_overrides=overrides)
+        self.add(node)
+        self.spin_until(lambda: bool(self.advisories))
+        return node
+
+    def spin_until(self, condition: Callable[[], bool], timeout: float = 10.0) -> None:
+        deadline = time.monotonic() + timeout
+        while not condition():
+            assert time.monotonic() < deadline, "timed out waiting for a condition"
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def advisory_after(self, action: Callable[[], None], condition: Callable[
+        [dict[str, Any]], bool
+    ] = lambda a: True) -> dict[str, Any]:
+        """Do ``action``, then wait for an advisory that satisfies ``condition``."""
+        start = len(self.advisories)
+        action()
+
+        def seen() -> bool:
+            return any(condition(a) for a in self.advisories[start:])
+
+        self.spin_until(seen)
+        return next(a for a in self.advisories[start:] if condition(a))
+
+    def pipes(self, n_pipes: int) -> None:
+        self.joints_pub.publish(JointState(name=disk_names(n_pipes)))
+
+    def close(self) -> None:
+        for node in self.nodes:
+            if isinstance(node, SimulatorNode):
+                node.stop()
+            self.executor.remove_node(node)
+            node.destroy_node()  # type: ignore[no-untyped-call]
+        self.executor.shutdown()
+        self.probe.destroy_node()  # type: ignore[no-untyped-call]
+        rclpy.shutdown(context=self.context)
+
+
+@pytest.fixture
+def ros(ros_domain_id: int) -> Iterator[Harness]:
+    harness = Harness(ros_domain_id)
+    try:
+        yield harness
+    finally:
+        harness.close()
+
+
+@pytest.fixture(scope="module")
+def shipped(repo_root: Path) -> str:
+    return str(repo_root / "config" / "boundaries")
+
+
+def test_advisory_follows_commands_regime_and_pipe_count(ros: Harness, shipped: str) -> None:
+    ros.advisor(boundaries_path=shipped)
+    first = ros.advisories[-1]
+    assert first["level"] is Level.STALE and "waiting for joint_states" in first["message"]
+
+    advisory = ros.advisory_after(lambda: ros.pipes(1), lambda a: a["n_pipes"] == "1")
+    assert advisory["region"] == "tristable"  # the initial commands: Fig. 3's point
+    assert advisory["coexisting_attractors"] == "constant_rotation,stick_slip,bit_sticking"
+    assert advisory["level"] is Level.WARN and advisory["command_source"] == "initial parameters"
+    assert float(advisory["surface_torque_nm"]) == TORQUE_NM
+
+    advisory = ros.advisory_after(
+        lambda: ros.regime_pub.publish(String(data="stick_slip")),
+        lambda a: a["observed_regime"] == "stick_slip",
+    )
+    assert advisory["level"] is Level.ERROR and "stick_slip observed" in advisory["message"]
+    assert advisory["recommendation"] == "raise_torque"
+    recommended = float(advisory["recommended_surface_torque_nm"])
+    ros.spin_until(lambda: ("surface_torque", recommended) in ros.recommended)
+    assert ("wob", WOB_N) in ros.recommended
+    for key in ("margin_BEB_nm", "margin_BEB_n", "margin_GR-SL_nm", "monostable_margin_nm"):
+        assert math.isfinite(float(advisory[key]))
+
+    advisory = ros.advisory_after(
+        lambda: ros.torque_pub.publish(Float64(data=recommended)),
+        lambda a: float(a["surface_torque_nm"]) == recommended,
+    )
+    assert advisory["region"] == "monostable_rotation"
+    assert advisory["level"] is Level.ERROR  # stick-slip is still observed
+    advisory = ros.advisory_after(
+        lambda: ros.regime_pub.publish(String(data="constant_rotation")),
+        lambda a: a["observed_regime"] == "constant_rotation",
+    )
+    assert advisory["level"] is Level.OK and advisory["recommendation"] == "hold"
+    assert float(advisory["monostable_margin_nm"]) >= 100.0 - 1e-6
+
+    advisory = ros.advisory_after(lambda: ros.pipes(3), lambda a: a["n_pipes"] == "3")
+    assert advisory["interpolated"] == "true" and "between n = 2" in advisory["boundaries"]
+    assert float(advisory["interpolation_error_bound_nm"]) > 0.0
+    advisory = ros.advisory_after(lambda: ros.pipes(1000), lambda a: a["n_pipes"] == "1000")
+    assert advisory["level"] is Level.ERROR and "no extrapolation" in advisory["message"]
+
+
+def test_absurd_commands_give_an_error_and_keep_the_last_good_one(
+    ros: Harness, shipped: str
+) -> None:
+    ros.advisor(boundaries_path=shipped)
+    ros.advisory_after(lambda: ros.pipes(1), lambda a: a["n_pipes"] == "1")
+    for publisher, value, reason in (
+        (ros.torque_pub, math.nan, "surface torque command nan is not finite"),
+        (ros.wob_pub, math.inf, "WOB command inf is not finite"),
+        (ros.wob_pub, -5.0, "WOB command -5 N is negative"),
+        (ros.torque_pub, 1e9, "above the limit 20000 N m"),
+    ):
+        advisory = ros.advisory_after(
+            lambda p=publisher, v=value: p.publish(Float64(data=v)),
+            lambda a, r=reason: r in a["message"],
+        )
+        assert advisory["level"] is Level.ERROR
+        assert advisory["message"].startswith("command rejected")
+        assert (float(advisory["surface_torque_nm"]), float(advisory["wob_n"])) == (
+            TORQUE_NM, WOB_N
+        )
+        assert advisory["region"] == "tristable"
+    advisory = ros.advisory_after(
+        lambda: ros.wob_pub.publish(Float64(data=20000.0)),
+        lambda a: float(a["wob_n"]) == 20000.0,
+    )
+    assert advisory["level"] is Level.OK and advisory["region"] == "monostable_rotation"
+
+
+@pytest.mark.parametrize(("setup", "expected"), [
+    ("missing", "does not exist"),
+    ("corrupt", "not valid JSON"),
+    ("mismatched", "computed for other model parameters (mu_sb: file 0.8, expected 0.81)"),
+])
+def test_bad_boundary_files_give_an_error_and_the_node_recovers(
+    ros: Harness, shipped: str, tmp_path: Path, setup: str, expected: str
+) -> None:
+    parameters: dict[str, Any] = {"boundaries_path": str(tmp_path / "absent")}
+    if setup == "corrupt":
+        text = (Path(shipped) / "boundaries_n1.json").read_text()
+        (tmp_path / "boundaries_n1.json").write_text(text[:1000])
+        parameters["boundaries_path"] = str(tmp_path)
+    elif setup == "mismatched":
+        parameters = {"boundaries_path": shipped, "mu_sb": 0.81}
+    node = ros.advisor(**parameters)
+    assert ros.advisories[-1]["level"] is Level.ERROR  # before the pipe count is known
+    assert expected in ros.advisories[-1]["message"]
+    advisory = ros.advisory_after(lambda: ros.pipes(1), lambda a: a["n_pipes"] == "1")
+    assert advisory["level"] is Level.ERROR and expected in advisory["message"]
+    count = len(ros.advisories)
+    ros.spin_until(lambda: len(ros.advisories) > count + 1, timeout=5.0)  # heartbeat goes on
+    fixed = [Parameter("boundaries_path", value=shipped), Parameter("mu_sb", value=0.8)]
+    advisory = ros.advisory_after(
+        lambda: node.set_parameters(fixed), lambda a: a["region"] == "tristable"
+    )
+    assert advisory["level"] is Level.WARN and advisory["problems"] == ""
+
+
+def test_parameters_are_validated(ros: Harness, shipped: str) -> None:
+    node = ros.advisor(boundaries_path=shipped)
+    refused = node.set_parameters([Parameter("margin_torque_nm", value=-1.0)])[0]
+    assert not refused.successful
+    refused = node.set_parameters([Parameter("max_wob_n", value=-1.0)])[0]
+    assert not refused.successful
+    read_only = node.set_parameters([Parameter("auto_apply_rate_hz", value=5.0)])[0]
+    assert not read_only.successful
+    inverted = node.set_parameters([Parameter("max_surface_torque_nm", value=-10.0)])[0]
+    assert not inverted.successful and "must be finite and not exceed" in inverted.reason
+    assert node.set_parameters([Parameter("margin_torque_nm", value=150.0)])[0].successful
+    assert node.get_parameter("margin_torque_nm").value == 150.0
+
+
+def test_advisor_brings_the_twin_from_stick_slip_to_constant_rotation(
+    ros: Harness, shipped: str, tmp_path: Path
+) -> None:
+    """Simulator (rest, Fig. 3's tristable point: stick-slip), a scenario holding those
+    commands for 40 s, then the advisor with auto_apply switched on."""
+    profile = tmp_path / "hold.yaml"
+    profile.write_text(yaml.safe_dump({
+        "name": "hold_in_stick_slip",
+        "commands": {"surface_torque_nm": [[0.0, TORQUE_NM]], "wob_n": [[0.0, WOB_N]]},
+        "duration_s": 40.0,
+    }))
+    rate_nm_s, rate_hz = 50.0, 10.0
+    simulator = SimulatorNode(context=ros.context, parameter_overrides=[
+        Parameter(k, value=v) for k, v in {
+            "n_pipes": 1, "initial_state": "rest", "initial_surface_torque_nm": TORQUE_NM,
+            "initial_wob_n": WOB_N, "publish_rate_hz": 20.0, "real_time_factor": 50.0,
+            "start_paused": True, "publish_clock": True,
+        }.items()
+    ])
+    ros.add(simulator)
+    advisor = ros.advisor(
+        boundaries_path=shipped, use_sim_time=True, torque_rate_limit_nm_s=rate_nm_s,
+        auto_apply_rate_hz=rate_hz,
+    )
+    scenario = ScenarioNode(context=ros.context, parameter_overrides=[
+        Parameter("profile", value=str(profile)), Parameter("use_sim_time", value=True),
+    ])
+    ros.add(scenario)
+    simulator.start()
+    ros.spin_until(lambda: scenario.finished, timeout=60.0)
+    assert scenario.exit_code == 0 and "stick_slip" in scenario.summary
+    before = advisor.advice
+    assert before is not None and before.region == "tristable"
+    assert before.observed_regime == "stick_slip" and before.level is Level.ERROR
+    assert before.recommendation is not None
+    target = before.recommendation.command
+
+    applied_from = len(ros.commands)
+    regimes_from = len(ros.regimes)
+    assert advisor.set_parameters([Parameter("auto_apply", value=True)])[0].successful
+    ros.spin_until(
+        lambda: bool(ros.regimes) and ros.regimes[-1] == "constant_rotation", timeout=60.0
+    )
+    ros.spin_until(lambda: advisor.advice is not None and advisor.advice.level is Level.OK)
+
+    observed = [r for r in ros.regimes[regimes_from:] if r != "transient"]
+    sequence = [r for k, r in enumerate(observed) if k == 0 or r != observed[k - 1]]
+    assert sequence == ["stick_slip", "constant_rotation"]
+    final = advisor.advice
+    assert final is not None and final.region == "monostable_rotation"
+    assert final.command == target  # the advisor stopped at its recommendation
+    assert final.monostable_margin_nm >= 100.0 - 1e-6
+    assert final.monostable_margin_n >= 1000.0 - 1e-3
+    torques = [TORQUE_NM] + [v for a, v in ros.commands[applied_from:] if a == "surface_torque"]
+    assert torques[-1] == target.surface_torque_nm
+    steps = [b - a for a, b in zip(torques, torques[1:], strict=False)]
+    assert len(steps) >= 5 and all(0.0 < s <= 2.0 * rate_nm_s / rate_hz + 1e-9 for s in steps)
+    assert all(a == "surface_torque" for a, _ in ros.commands[applied_from:])  # WOB kept
