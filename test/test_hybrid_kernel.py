@@ -549,7 +549,7 @@ for n_pipes, ups, eps, duration in ((1, 129.42, 174.72, 3.0), (3, 140.0, 185.0, 
     for _ in range(4):
         events += stepper.advance(duration / 4, OperatingPoint(ups, eps))
     batch = np.array([start.y, start.y + 0.3, start.y - 0.2])
-    result = advance_batch(system, batch, np.array([0, 1, 1]), OperatingPoint(ups, eps), 1.5)
+    result = advance_batch(system, batch, np.array([0, 1, -1]), OperatingPoint(ups, eps), 1.5)
     out[str(n_pipes)] = {
         "y": stepper.state.y.tolist(), "mode": int(stepper.state.mode),
         "events": [[e.time, int(e.kind)] for e in events],

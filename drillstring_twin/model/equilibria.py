@@ -107,7 +107,10 @@ def rotation_speeds(system: DrillString, point: OperatingPoint) -> list[float]:
     elif slope0 > total_damping:
         # residual is convex with its minimum where q(w) = zeta_rt + zeta_rb
         w_min = math.log(slope0 / total_damping) / p.friction_decay
-        if residual(w_min) < 0.0:
+        lowest = residual(w_min)
+        if lowest == 0.0:
+            speeds.append(w_min)  # exactly at the fold F1: a double root
+        elif lowest < 0.0:
             speeds.append(brentq(residual, 0.0, w_min, xtol=REFINE_XTOL))
             speeds.append(brentq(residual, w_min, max(w_max, w_min * 2.0), xtol=REFINE_XTOL))
     return sorted(sign * w for w in speeds)

@@ -137,6 +137,19 @@ class DrillString:
         y[2 * n - 1] = bit_angle
         return y
 
+    def check_state(self, y: FloatArray, mode: Mode) -> None:
+        """Raise ValueError unless ``y`` is a finite state of this string consistent with
+        ``mode``: a stuck bit does not move, a slipping bit does not turn against its mode."""
+        if y.shape != (self.state_size,):
+            raise ValueError(f"state has shape {y.shape}, expected ({self.state_size},)")
+        if not np.all(np.isfinite(y)):
+            raise ValueError("the state must be finite (it holds NaN or infinity)")
+        speed = float(self.bit_speed(y))
+        if mode == Mode.STICK and speed != 0.0:
+            raise ValueError(f"a stuck bit has zero speed, got bit speed {speed}")
+        if mode != Mode.STICK and int(mode) * speed < 0.0:
+            raise ValueError(f"the bit turns against its slip mode {mode.name}: speed {speed}")
+
     def to_paper_state(self, y: FloatArray) -> FloatArray:
         """The state ``x = [w_0, d_0, w_1, d_1, ..., w_r, d_r, w_b]`` of Section 4.1."""
         n = self.n_disks

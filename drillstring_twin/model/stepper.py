@@ -48,8 +48,9 @@ class Stepper:
         max_step: float = DEFAULT_STEP,
         event_limit: int = DEFAULT_EVENT_LIMIT,
     ) -> None:
-        if state.y.shape != (system.state_size,):
-            raise ValueError(f"state has shape {state.y.shape}, expected ({system.state_size},)")
+        system.check_state(state.y, state.mode)
+        if isinstance(event_limit, bool) or not isinstance(event_limit, int) or event_limit < 1:
+            raise ParameterError(f"event_limit must be an integer >= 1, got {event_limit!r}")
         self.system = system
         self.state = state.copy()
         self.max_step = check_positive("max_step", max_step)
@@ -203,6 +204,8 @@ def advance_batch(
         raise ParameterError(
             f"expected states of shape (B, {system.state_size}) and modes of shape (B,)"
         )
+    for row, mode in zip(states, modes, strict=True):
+        system.check_state(row, Mode(int(mode)))
     c = system.chain
     counts = np.zeros((states.shape[0], len(EventKind)), dtype=np.int64)
     status = np.zeros(states.shape[0], dtype=np.int64)
