@@ -35,6 +35,7 @@ from drillstring_twin.model import (
     OperatingPoint,
     SIScale,
     Stepper,
+    change_pipe_count,
     classify,
     stable_rotation,
 )
@@ -45,7 +46,6 @@ from drillstring_twin.nodes.interface import (
     LATCHED_QOS,
     STATE_QOS,
 )
-from drillstring_twin.nodes.pipe_change import change_pipe_count
 from drillstring_twin.nodes.simulator import SimulatorNode
 
 SCALE = SIScale()

@@ -18,9 +18,9 @@ from drillstring_twin.model import (
     OperatingPoint,
     ParameterError,
     SIScale,
+    change_pipe_count,
     stable_rotation,
 )
-from drillstring_twin.nodes.pipe_change import change_pipe_count
 from drillstring_twin.nodes.simulator import SampleWindow
 from drillstring_twin.nodes.simulator_settings import (
     PARAMETER_SPECS,

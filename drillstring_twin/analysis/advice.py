@@ -50,6 +50,8 @@ FloatArray = NDArray[np.float64]
 BOUNDARY_FILE_PATTERN = "*.json"
 BAD_REGIMES = (Regime.STICK_SLIP.value, Regime.BIT_STICKING.value)
 UNKNOWN = "unknown"
+TORQUE_RESOLUTION_NM = 1e-3
+"""A torque shortfall below this is no reason to change the command (hold)."""
 
 
 class Level(IntEnum):
@@ -279,7 +281,7 @@ def _nearest_crossing(grid: FloatArray, values: FloatArray, eps: float, ups: flo
 
 def _crossing_eps(boundaries: Boundaries, name: str, eps: float, ups: float) -> float:
     """``eps`` of the crossing of curve ``name`` with ``ups = const`` nearest to ``eps``;
-    closed forms are refined to 1e-10 on the exact curve, F2/GR-SL are linear between
+    closed forms are refined to 1e-8 on the exact curve, F2/GR-SL are linear between
     samples (as the boundaries define them). NaN where there is none."""
     curve = boundaries.curves()[name]
     found = _nearest_crossing(curve.eps, curve.ups, eps, ups)
@@ -292,7 +294,7 @@ def _crossing_eps(boundaries: Boundaries, name: str, eps: float, ups: float) -> 
     fa = boundaries.curve_torque(name, a) - ups
     fb = boundaries.curve_torque(name, b) - ups
     if math.isfinite(fa) and math.isfinite(fb) and fa * fb < 0.0:
-        return float(brentq(lambda e: boundaries.curve_torque(name, e) - ups, a, b, xtol=1e-10))
+        return float(brentq(lambda e: boundaries.curve_torque(name, e) - ups, a, b, xtol=1e-8))
     return crossing
 
 
@@ -324,7 +326,7 @@ def _monostable_wob(boundaries: Boundaries, ups: float) -> float:
         at_lo, at_hi = gap(lo), gap(hi)
         if at_lo > 0.0 or at_hi <= 0.0:
             return math.nan
-        return float(brentq(gap, lo, hi, xtol=1e-10))
+        return float(brentq(gap, lo, hi, xtol=1e-8))
     except BoundaryCoverageError:
         return math.nan
 
@@ -344,7 +346,7 @@ def recommend(
     interpolation error bound). At the monostable region's boundary ``T_mono`` rises with
     ``W``, and above it only rotation exists, so:
 
-    - ``T >= T_req(W)``: hold;
+    - ``T >= T_req(W)`` (to within :data:`TORQUE_RESOLUTION_NM`): hold;
     - ``T_req(W) <= T_max``: raise the torque to ``T_req(W)``, keep the WOB;
     - else (the torque limit forces it): torque ``T_max`` and the largest WOB ``W' < W``
       with ``T_req(W') <= T_max`` (the least WOB reduction).
@@ -373,7 +375,7 @@ def recommend(
 
     try:
         needed = required(eps)
-        if ups >= needed:
+        if ups >= needed - scale.torque_from_si(TORQUE_RESOLUTION_NM):
             return result(ups, eps, Action.HOLD, command.surface_torque_nm, command.wob_n)
         max_ups = scale.torque_from_si(settings.max_surface_torque_nm)
         if needed <= max_ups:
@@ -387,9 +389,9 @@ def recommend(
                 f"{scale.wob_to_si(floor):.6g} N it needs "
                 f"{scale.torque_to_si(required(floor)):.6g} N m"
             )
-        lowered = float(brentq(lambda e: required(e) - max_ups, floor, eps, xtol=1e-10))
+        lowered = float(brentq(lambda e: required(e) - max_ups, floor, eps, xtol=1e-8))
         while required(lowered) > max_ups and lowered > floor:
-            lowered = max(floor, lowered - 1e-9 * max(1.0, lowered))
+            lowered = max(floor, lowered - 1e-8 * max(1.0, lowered))
         return result(max_ups, lowered, Action.RAISE_TORQUE_LOWER_WOB,
                       settings.max_surface_torque_nm, scale.wob_to_si(lowered))
     except BoundaryCoverageError as error:
@@ -422,7 +424,7 @@ class Advice:
     problems: tuple[str, ...] = field(default_factory=tuple)
 
     def key_values(self) -> dict[str, str]:
-        """The advisory's keys and values as text (floats to 6 significant digits)."""
+        """The advisory's keys and values as text (floats to 9 significant digits)."""
         rec = self.recommendation
         values: dict[str, object] = {
             "region": self.region,
@@ -457,7 +459,7 @@ class Advice:
             "interpolation_note": self.interpolation_note,
             "problems": "; ".join(self.problems),
         })
-        return {key: f"{v:.6g}" if isinstance(v, float) else str(v) for key, v in values.items()}
+        return {key: f"{v:.9g}" if isinstance(v, float) else str(v) for key, v in values.items()}
 
     def nearest_boundary(self) -> CurveMargin | None:
         """The curve with the smallest torque margin in magnitude (None if none exists)."""

@@ -20,6 +20,7 @@ from .equilibria import (
 )
 from .hybrid import DrillString, EventKind, HybridState, Mode, OperatingPoint
 from .parameters import ModelParameters, ParameterError, SIScale
+from .pipes import change_pipe_count
 from .regime import Regime, RegimeReport, RegimeThresholds, classify, stick_slip_severity
 from .stepper import (
     DEFAULT_STEP,
@@ -57,6 +58,7 @@ __all__ = [
     "Trajectory",
     "ZenoError",
     "advance_batch",
+    "change_pipe_count",
     "classify",
     "disk_names",
     "drill_string",

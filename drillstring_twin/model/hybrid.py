@@ -192,6 +192,11 @@ class DrillString:
         n = self.n_disks
         return float(y[2 * n]), float(y[2 * n + 1]), float(y[2 * n + 2])
 
+    def set_work_integrals(self, y: FloatArray, work: tuple[float, float, float]) -> None:
+        """Overwrite the (drive, viscous, friction) work integrals of ``y`` in place."""
+        n = self.n_disks
+        y[2 * n : 2 * n + 3] = work
+
     def vector_field(self, y: FloatArray, mode: Mode, point: OperatingPoint) -> FloatArray:
         """``dy/dtau`` of eq. (5) in slip or eq. (7) in stick."""
         c = self.chain

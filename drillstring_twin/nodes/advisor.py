@@ -19,10 +19,13 @@ refused unless they were computed for those model parameters.
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 import time
-from dataclasses import dataclass, fields, replace
+from collections import deque
+from dataclasses import asdict, dataclass, fields, replace
+from pathlib import Path
 from typing import Any
 
 import rclpy
@@ -74,6 +77,9 @@ HEARTBEAT_PERIOD_S = 1.0
 MIN_ADVISORY_INTERVAL_S = 0.01
 """Changes closer together than this (wall seconds) are coalesced into one advisory."""
 
+OWN_ECHOES = 1000
+"""Commands this node published whose echo on the command topics is still expected."""
+
 EXTRA_JOINTS = 3
 """joint_states names besides the pipes: rotary_table, collar, bit."""
 
@@ -91,7 +97,7 @@ _SCALE_NAMES = tuple(f.name for f in fields(SIScale))
 _LIMIT_NAMES = ("min_surface_torque_nm", "max_surface_torque_nm", "min_wob_n", "max_wob_n")
 _INITIAL_NAMES = ("initial_surface_torque_nm", "initial_wob_n")
 _SHARED_NAMES = _MODEL_NAMES + _SCALE_NAMES + _LIMIT_NAMES + _INITIAL_NAMES
-_START_UP = ("auto_apply_rate_hz", *_INITIAL_NAMES)
+_START_UP = ("auto_apply_rate_hz", "summary_json", *_INITIAL_NAMES)
 
 ADVISOR_SPECS: dict[str, ParameterSpec] = {
     name: PARAMETER_SPECS[name] for name in _SHARED_NAMES
@@ -127,6 +133,10 @@ ADVISOR_SPECS: dict[str, ParameterSpec] = {
         ParameterSpec(
             "auto_apply_rate_hz", 10.0, "Hz of the node's clock",
             "how often auto_apply publishes a step towards the recommendation", 0.1, 1000.0,
+        ),
+        ParameterSpec(
+            "summary_json", "", "-",
+            "at exit, also write the level/region changes to this JSON file ('' for none)",
         ),
     )
 }
@@ -174,6 +184,35 @@ class AdvisorConfig:
         )
 
 
+@dataclass(frozen=True)
+class AdvisoryChange:
+    """A change of the advisory's level or region, at a time of the node's clock."""
+
+    time_s: float
+    level: str
+    region: str
+    observed_regime: str
+    surface_torque_nm: float
+    wob_n: float
+    message: str
+
+
+def format_history(changes: list[AdvisoryChange]) -> str:
+    """What the advisor said during a run: one line per change of level or region."""
+    lines = [f"Advisor ({ADVISOR_NODE_NAME}): {len(changes)} changes of level or region "
+             "(time on the node's clock; simulated with use_sim_time)"]
+    for change in changes:
+        lines.append(
+            f"  {change.time_s:8.1f} s  {change.level:<5s} {change.region:<28s} "
+            f"torque {change.surface_torque_nm:7.1f} N m, WOB {change.wob_n / 1e3:6.2f} kN: "
+            f"{change.message}"
+        )
+    if changes:
+        last = changes[-1]
+        lines.append(f"Final advisory: {last.level} {last.region}")
+    return "\n".join(lines)
+
+
 def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
     """ROS descriptor of an advisor parameter (type, range, read-only, documentation)."""
     start_up = spec.name in _START_UP
@@ -212,7 +251,13 @@ class AdvisorNode(Node):
         self._dirty = False
         self._last_advisory_wall = -math.inf
         self._last_apply_ns: int | None = None
+        self._own: dict[str, deque[float]] = {
+            axis: deque(maxlen=OWN_ECHOES) for axis in ("surface_torque", "wob")
+        }
         self.advisories = 0
+        self.history: list[AdvisoryChange] = []
+        self._received = 0
+        self._rejections = 0
 
         self._advisory_pub = self.create_publisher(DiagnosticArray, ADVISORY_TOPIC, LATCHED_QOS)
         self._rec_torque_pub = self.create_publisher(
@@ -247,9 +292,11 @@ class AdvisorNode(Node):
         return library
 
     def _on_command(self, candidate: Command) -> None:
+        self._received += 1
         reason = self._config.settings.command_refusal(candidate.surface_torque_nm, candidate.wob_n)
         if reason is not None:
             self._rejected = reason
+            self._rejections += 1
             self._logger.warning(
                 f"command rejected: {reason}; assessing the last good command",
                 throttle_duration_sec=1.0,
@@ -261,11 +308,23 @@ class AdvisorNode(Node):
             self._command_source = "cmd topics"
         self._changed()
 
+    def _own_echo(self, axis: str, value: float) -> bool:
+        """Whether ``value`` is the echo of a command this node published (its effect is
+        already in ``_command``; echoes arrive in publishing order)."""
+        pending = self._own[axis]
+        if value not in pending:
+            return False
+        while pending.popleft() != value:
+            pass
+        return True
+
     def _on_torque(self, message: Float64) -> None:
-        self._on_command(replace(self._command, surface_torque_nm=message.data))
+        if not self._own_echo("surface_torque", message.data):
+            self._on_command(replace(self._command, surface_torque_nm=message.data))
 
     def _on_wob(self, message: Float64) -> None:
-        self._on_command(replace(self._command, wob_n=message.data))
+        if not self._own_echo("wob", message.data):
+            self._on_command(replace(self._command, wob_n=message.data))
 
     def _on_regime(self, message: String) -> None:
         if message.data not in {r.value for r in Regime}:
@@ -337,9 +396,16 @@ class AdvisorNode(Node):
                 self._logger.info(text)
             else:
                 self._logger.warning(text)
+            self.history.append(AdvisoryChange(
+                1e-9 * self.get_clock().now().nanoseconds, advice.level.name, advice.region,
+                advice.observed_regime, advice.command.surface_torque_nm, advice.command.wob_n,
+                advice.message,
+            ))
         self._advice = advice
         values = advice.key_values()
         values["command_source"] = self._command_source
+        values["commands_received"] = str(self._received)
+        values["commands_rejected"] = str(self._rejections)
         values["auto_apply"] = "true" if self._config.auto_apply else "false"
         status = DiagnosticStatus(
             level=bytes([int(advice.level)]), name=f"{self.get_name()}: advisory",
@@ -355,6 +421,17 @@ class AdvisorNode(Node):
             target = advice.recommendation.command
             self._rec_torque_pub.publish(Float64(data=target.surface_torque_nm))
             self._rec_wob_pub.publish(Float64(data=target.wob_n))
+
+    def report(self) -> str:
+        """Print what the advisor said (and write ``summary_json`` if set); the text."""
+        text = format_history(self.history)
+        print(text, flush=True)
+        target = str(self.get_parameter("summary_json").value)
+        if target:
+            Path(target).parent.mkdir(parents=True, exist_ok=True)
+            record = {"changes": [asdict(change) for change in self.history]}
+            Path(target).write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
+        return text
 
     def _auto_apply_step(self) -> None:
         """With auto_apply, one rate-limited step of the commands towards the recommendation."""
@@ -374,8 +451,10 @@ class AdvisorNode(Node):
         if step == self._command:
             return
         if step.surface_torque_nm != self._command.surface_torque_nm:
+            self._own["surface_torque"].append(step.surface_torque_nm)
             self._torque_pub.publish(Float64(data=step.surface_torque_nm))
         if step.wob_n != self._command.wob_n:
+            self._own["wob"].append(step.wob_n)
             self._wob_pub.publish(Float64(data=step.wob_n))
         self._command, self._rejected = step, None
         self._command_source = "advisor (auto_apply)"
@@ -424,7 +503,13 @@ def main(args: list[str] | None = None) -> int:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # SIGINT shuts the context down while the executor may be building a wait set or
+        # taking a message: rclpy then raises RCLError/RuntimeError instead
+        if node.context.ok():
+            raise
     finally:
+        node.report()
         node.destroy_node()  # type: ignore[no-untyped-call]
         try_shutdown()
     return 0

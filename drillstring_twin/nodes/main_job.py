@@ -1,5 +1,7 @@
-"""The main job (``./run.sh``): the simulator plus a scenario, as separate processes.
+"""The main job (``./run.sh``): the simulator, the advisor and a scenario, as processes.
 
+The advisor follows the twin on simulated time and, when stopped, prints the changes of
+its advisory's level and region (and writes them beside the scenario's summary).
 The simulator starts paused with the scenario's simulator parameters and initial commands;
 the scenario resumes it, plays its profile on simulated time and prints the regimes the
 twin passed through. The real-time factor is chosen so that the profile takes about
@@ -77,6 +79,32 @@ def simulator_arguments(
     return arguments
 
 
+def advisor_arguments(
+    profile: ScenarioProfile, overrides: Sequence[str], summary_json: str
+) -> list[str]:
+    """``--ros-args`` of the advisor: the simulator's config file, the profile's and the
+    user's values of the parameters the two nodes share (model, SI scales, limits, initial
+    commands), simulated time, and where to write what it said."""
+    from .advisor import ADVISOR_SPECS
+
+    torque, wob = profile.commands_at(0.0)
+    shared = {k: v for k, v in profile.simulator.items() if k in ADVISOR_SPECS}
+    values = {**shared, "initial_surface_torque_nm": torque, "initial_wob_n": wob,
+              "use_sim_time": True, "summary_json": summary_json}
+    arguments = ["--params-file", str(config_file("simulator.yaml"))]
+    for name, value in values.items():
+        arguments += _parameter(name, value)
+    for override in overrides:
+        if override.split(":=", 1)[0] in ADVISOR_SPECS:
+            arguments += ["-p", override]
+    return arguments
+
+
+def _advisor_summary(summary_json: str) -> str:
+    """Where the advisor writes what it said: beside the scenario's summary ('' for none)."""
+    return str(Path(summary_json).with_name("advisor_summary.json")) if summary_json else ""
+
+
 def job_processes(
     profile_path: Path,
     profile: ScenarioProfile,
@@ -86,8 +114,10 @@ def job_processes(
 ) -> list[JobProcess]:
     """The processes of the main job (add new nodes here)."""
     simulator = simulator_arguments(profile, real_time_factor, simulator_overrides)
+    advisor = advisor_arguments(profile, simulator_overrides, _advisor_summary(summary_json))
     return [
         JobProcess("simulator", _module("simulator", *simulator)),
+        JobProcess("advisor", _module("advisor", *advisor)),  # prints what it said at exit
         JobProcess(
             "scenario",
             _module(

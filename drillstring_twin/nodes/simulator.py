@@ -60,6 +60,7 @@ from drillstring_twin.model import (
     RegimeReport,
     Stepper,
     ZenoError,
+    change_pipe_count,
     classify,
     disk_names,
 )
@@ -79,7 +80,6 @@ from .interface import (
     SURFACE_TORQUE_TOPIC,
     WOB_TOPIC,
 )
-from .pipe_change import change_pipe_count
 from .simulator_settings import (
     PARAMETER_SPECS,
     Apply,

@@ -11,18 +11,14 @@ Pipes are added and removed at the top, right below the rotary table:
   disks keep their absolute angles and speeds; the removed pipes' kinetic energy and the
   elastic energy difference are lost. Removing is the exact inverse of adding.
 
-The bit angle, the mode and the work integrals (the last three state entries, see
-:mod:`drillstring_twin.model.kernel`) carry over unchanged; so does the time.
+The bit angle, the mode and the work integrals carry over unchanged; so does the time.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from drillstring_twin.model import DrillString, HybridState
-
-WORK_INTEGRALS = 3
-"""Number of work integrals at the end of the kernel state."""
+from .hybrid import DrillString, HybridState
 
 
 def change_pipe_count(old: DrillString, state: HybridState, new: DrillString) -> HybridState:
@@ -41,5 +37,5 @@ def change_pipe_count(old: DrillString, state: HybridState, new: DrillString) ->
         new_twists = np.concatenate([[merged], twists[removed + 1 :]])
         new_speeds = np.concatenate([speeds[:1], speeds[removed + 1 :]])
     y = new.make_state(new_twists, new_speeds, float(old.bit_angle(state.y)))
-    y[-WORK_INTEGRALS:] = state.y[-WORK_INTEGRALS:]
+    new.set_work_integrals(y, old.work_integrals(state.y))
     return HybridState(y, state.mode, state.time)
