@@ -194,3 +194,15 @@ def test_fig_3_attractors_from_three_starting_states(start: str, regime: Regime)
         assert events[0].time == pytest.approx(0.28, abs=0.005)
         np.testing.assert_allclose(final, system.reduced(sticking.state.y), atol=1e-6)
         assert report.mean_speed == 0.0
+
+
+def test_rotation_label_has_hysteresis() -> None:
+    """A window with SSI between rotation_ssi and rotation_release_ssi stays constant
+    rotation only when the window before was constant rotation."""
+    t = np.arange(0.0, 20.0, 0.01)
+    window = 10.0 + 0.7 * np.sin(3.0 * t)  # SSI = 0.07
+    assert classify(window, 0.01).regime == Regime.TRANSIENT
+    held = classify(window, 0.01, previous=Regime.CONSTANT_ROTATION)
+    assert held.regime == Regime.CONSTANT_ROTATION
+    released = classify(10.0 + 1.2 * np.sin(3.0 * t), 0.01, previous=Regime.CONSTANT_ROTATION)
+    assert released.regime == Regime.TRANSIENT

@@ -7,7 +7,9 @@ a sample counting as *stuck* when ``|w| <= stick_speed``:
 2. ``stick_slip``: the window holds at least ``min_cycles`` stick onsets (a stuck sample
    after a moving one); the period is the mean spacing of the onsets.
 3. ``constant_rotation``: no sample is stuck and the stick-slip severity index
-   ``SSI = (max - min) / (2 |mean|)`` is at most ``rotation_ssi``.
+   ``SSI = (max - min) / (2 |mean|)`` is at most ``rotation_ssi`` (0.05), or at most
+   ``rotation_release_ssi`` (0.10) when the previous window was already constant rotation
+   (hysteresis, so that a slowly growing oscillation does not flicker between labels).
 4. ``transient``: anything else (a single stick phase, a release from sticking, torsional
    oscillation without sticking, or a window shorter than two samples).
 
@@ -41,11 +43,14 @@ class RegimeThresholds:
 
     stick_speed: float = 1e-9
     rotation_ssi: float = 0.05
+    rotation_release_ssi: float = 0.10
     min_cycles: int = 2
 
     def __post_init__(self) -> None:
         check_non_negative("stick_speed", self.stick_speed)
         check_positive("rotation_ssi", self.rotation_ssi)
+        if check_positive("rotation_release_ssi", self.rotation_release_ssi) < self.rotation_ssi:
+            raise ParameterError("rotation_release_ssi must be >= rotation_ssi")
         if isinstance(self.min_cycles, bool) or not isinstance(self.min_cycles, int):
             raise ParameterError("min_cycles must be an integer")
         if self.min_cycles < 2:
@@ -74,9 +79,13 @@ def stick_slip_severity(speeds: ArrayLike) -> float:
 
 
 def classify(
-    speeds: ArrayLike, dt: float, thresholds: RegimeThresholds | None = None
+    speeds: ArrayLike,
+    dt: float,
+    thresholds: RegimeThresholds | None = None,
+    previous: Regime | None = None,
 ) -> RegimeReport:
-    """Classify a window of bit speed samples taken every ``dt`` (rules in the module doc)."""
+    """Classify a window of bit speed samples taken every ``dt`` (rules in the module doc);
+    ``previous`` is the regime of the window before, for the hysteresis of rule 3."""
     rules = thresholds or RegimeThresholds()
     check_positive("dt", dt)
     w = np.asarray(speeds, dtype=np.float64)
@@ -97,6 +106,11 @@ def classify(
     if onsets.size >= rules.min_cycles:
         period = float(np.mean(np.diff(onsets))) * dt
         return RegimeReport(Regime.STICK_SLIP, ssi, stick_fraction, period, mean)
-    if stick_fraction == 0.0 and ssi <= rules.rotation_ssi:
+    limit = (
+        rules.rotation_release_ssi
+        if previous == Regime.CONSTANT_ROTATION
+        else rules.rotation_ssi
+    )
+    if stick_fraction == 0.0 and ssi <= limit:
         return RegimeReport(Regime.CONSTANT_ROTATION, ssi, 0.0, math.nan, mean)
     return RegimeReport(Regime.TRANSIENT, ssi, stick_fraction, math.nan, mean)

@@ -424,7 +424,9 @@ class AdvisorNode(Node):
 
     def report(self) -> str:
         """Print what the advisor said (and write ``summary_json`` if set); the text."""
-        text = format_history(self.history)
+        text = format_history(self.history) + (
+            f"\nCommands received: {self._received} ({self._rejections} rejected)"
+        )
         print(text, flush=True)
         target = str(self.get_parameter("summary_json").value)
         if target:

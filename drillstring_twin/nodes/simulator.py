@@ -397,7 +397,11 @@ class SimulatorNode(Node):
             return  # (one sample says nothing about a regime)
         self._since_classified = 0
         previous = self._report.regime if self._report is not None else None
-        self._report = classify(self._window.values(), 1.0 / self._settings.publish_rate_hz)
+        self._report = classify(
+            self._window.values(),
+            1.0 / self._settings.publish_rate_hz,
+            previous=previous,
+        )
         if self._report.regime != previous:
             self._regime_pub.publish(String(data=self._report.regime.value))
 
