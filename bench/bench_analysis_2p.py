@@ -75,7 +75,7 @@ def bench_basins(n: int, point: OperatingPoint, grid: tuple[int, int], dask: boo
     if dask:
         from distributed import LocalCluster
 
-        with LocalCluster(
+        with LocalCluster(  # type: ignore[no-untyped-call]
             n_workers=2, threads_per_worker=1, processes=True, protocol="tcp://",
             host="127.0.0.1", scheduler_port=0, dashboard_address=None,
         ) as cluster:

@@ -162,7 +162,7 @@ def test_local_processes_return_every_result() -> None:
 def dask_scheduler() -> Iterator[str]:
     from distributed import LocalCluster  # the optional extra, pinned in requirements/dev.txt
 
-    cluster = LocalCluster(
+    cluster = LocalCluster(  # type: ignore[no-untyped-call]
         n_workers=2, threads_per_worker=1, processes=False, protocol="tcp://",
         host="127.0.0.1", scheduler_port=0, dashboard_address=None,
     )

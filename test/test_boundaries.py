@@ -298,13 +298,24 @@ def test_bad_points_and_unknown_samples_give_clear_errors(
 def test_interpolation_is_exact_for_the_closed_forms_and_refuses_extrapolation(
     stick_slip_boundaries: Boundaries,
 ) -> None:
-    low = replace(stick_slip_boundaries, params=stick_slip_boundaries.params.with_pipes(5))
+    high = stick_slip_boundaries
+    assert high.stick_slip is not None
+    shifted = replace(high.stick_slip, f2=high.stick_slip.f2 + 1.0)
+    low = replace(high, params=high.params.with_pipes(5), stick_slip=shifted)
     low = replace(low, q_hopf=hopf_friction_slope(DrillString(low.params)))
-    middle = interpolate_boundaries([low, stick_slip_boundaries], 7)
+    middle = interpolate_boundaries([low, high], 7)
     assert middle.n_pipes == 7
     assert middle.interpolation is not None and middle.interpolation.from_pipes == (5, 10)
-    assert middle.interpolation.error_bound_ups is None  # only two files: no estimate
+    assert middle.interpolation.error_bound_ups == pytest.approx(1.0)  # the files' spread
+    weight_of_10 = (1 / 7 - 1 / 5) / (1 / 10 - 1 / 5)  # linear in 1/n
+    assert middle.curve_torque("F2", 350.0) == pytest.approx(
+        high.curve_torque("F2", 350.0) + (1.0 - weight_of_10)
+    )
+    assert middle.curve_torque("GR-SL", 350.0) == pytest.approx(high.curve_torque("GR-SL", 350.0))
     assert middle.q_hopf == hopf_friction_slope(DrillString(ModelParameters(n_pipes=7)))
+    assert middle.curve_torque("H", 350.0) == pytest.approx(
+        _closed_only(7).curve_torque("H", 350.0), rel=1e-12
+    )
     with pytest.raises(BoundaryCoverageError, match="no extrapolation"):
         interpolate_boundaries([low, stick_slip_boundaries], 12)
     with pytest.raises(ParameterError, match="different model parameters"):
@@ -364,7 +375,7 @@ def test_interpolation_error_against_a_directly_computed_file(
 ) -> None:
     from drillstring_twin.analysis.boundaries import interpolation_error
 
-    estimate = interpolate_boundaries([shipped[n] for n in (1, 2, 5, 20, 40)], 10)
+    estimate = interpolate_boundaries([shipped[n] for n in SHIPPED_PIPES if n != 10], 10)
     assert estimate.interpolation is not None
     bound = estimate.interpolation.error_bound_ups
     measured = interpolation_error(estimate, shipped[10])

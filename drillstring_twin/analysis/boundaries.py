@@ -240,7 +240,7 @@ class Interpolation:
 
     from_pipes: tuple[int, int]
     variable: str
-    error_bound_ups: float | None  # leave-one-out estimate from the files, or None
+    error_bound_ups: float | None  # estimate from the files (see interpolate_boundaries)
     error_bound_note: str
 
 
@@ -814,9 +814,11 @@ def interpolate_boundaries(
     """Boundaries for ``n`` pipes from files computed for other pipe counts.
 
     H, F1 and BEB are computed exactly for ``n``; F2 and GR-SL are interpolated linearly in
-    ``1/n`` between the two files that bracket ``n``. The error bound is a leave-one-out
-    estimate: each bracketing file that has neighbours on both sides is interpolated from
-    them and compared with itself; the bound is the largest such error (in ``ups``). A
+    ``1/n`` between the two files that bracket ``n``. The error bound (in ``ups``) is the
+    largest of the spread between the two bracketing files and the leave-one-out errors:
+    each bracketing file with neighbours on both sides interpolated from them and compared
+    with itself. It is an estimate measured on the files, not a proof (below n = 5 the
+    curves are not monotone in ``n``: n = 3 lies outside the n = 2 and n = 5 curves). A
     file for ``n`` itself is returned as it is. No extrapolation.
     """
     from .boundary_file import read_boundaries
@@ -844,8 +846,9 @@ def interpolate_boundaries(
     k = int(np.searchsorted(counts, n))
     n_lo, n_hi = counts[k - 1], counts[k]
     result = _interpolate_pair(by_pipes[n_lo], by_pipes[n_hi], n)
-    errors: list[str] = []
-    worst = math.nan
+    spread = interpolation_error(by_pipes[n_lo], by_pipes[n_hi])
+    errors = [f"spread between n = {n_lo} and {n_hi}: {spread:.4g}"]
+    worst = spread
     for j in (k - 1, k):
         if 0 < j < len(counts) - 1:
             left, middle, right = (by_pipes[counts[i]] for i in (j - 1, j, j + 1))
@@ -853,11 +856,7 @@ def interpolate_boundaries(
             errors.append(f"n = {middle.n_pipes} from {left.n_pipes}, {right.n_pipes}: {gap:.4g}")
             if np.isfinite(gap):
                 worst = gap if math.isnan(worst) else max(worst, gap)
-    note = (
-        "leave-one-out: " + "; ".join(errors)
-        if errors
-        else "no file has neighbours on both sides: error not estimated"
-    )
+    note = "largest of: " + "; ".join(errors)
     info = Interpolation(
         (n_lo, n_hi), INTERPOLATION_VARIABLE, None if math.isnan(worst) else worst, note
     )
