@@ -78,7 +78,7 @@ def measure(n_pipes: int, changes: int) -> np.ndarray:
     advisor = subprocess.Popen(
         [sys.executable, "-P", "-m", "drillstring_twin.nodes.advisor", "--ros-args",
          "--params-file", str(config_file("simulator.yaml")), "--log-level", "error"],
-        env=dict(os.environ),
+        env=dict(os.environ), stdout=subprocess.DEVNULL,  # (its exit report)
     )
     context = Context()
     rclpy.init(context=context)

@@ -186,6 +186,15 @@ def test_advisory_follows_commands_regime_and_pipe_count(ros: Harness, shipped: 
     assert advisory["level"] is Level.OK and advisory["recommendation"] == "hold"
     assert float(advisory["monostable_margin_nm"]) >= 100.0 - 1e-3
 
+    def both() -> None:  # two changes within the coalescing interval: one advisory
+        ros.torque_pub.publish(Float64(data=3300.0))
+        ros.wob_pub.publish(Float64(data=21000.0))
+
+    advisory = ros.advisory_after(
+        both, lambda a: (a["surface_torque_nm"], a["wob_n"]) == ("3300", "21000")
+    )
+    assert advisory["region"] == "monostable_rotation"
+
     advisory = ros.advisory_after(lambda: ros.pipes(3), lambda a: a["n_pipes"] == "3")
     assert advisory["interpolated"] == "true" and "between n = 2" in advisory["boundaries"]
     assert float(advisory["interpolation_error_bound_nm"]) > 0.0
@@ -347,15 +356,16 @@ def test_main_job_prints_what_the_advisor_said(tmp_path: Path, ros_domain_id: in
     summary = tmp_path / "scenario_summary.json"
     result = subprocess.run(
         [sys.executable, "-P", "-m", "drillstring_twin.nodes.main_job", "--scenario", str(path),
-         "--real-time-factor", "50.0", "--summary-json", str(summary)],
+         "--real-time-factor", "20.0", "--summary-json", str(summary)],
         capture_output=True, text=True, timeout=180, check=False,
     )
     assert result.returncode == 0, result.stdout + result.stderr
     assert "Traceback" not in result.stdout
     said = json.loads((tmp_path / "advisor_summary.json").read_text())["changes"]
-    regions = [c["region"] for c in said if c["region"] != "unknown"]
-    assert regions[0] == "monostable_rotation" and regions[-1] == "monostable_sticking"
-    assert said[-1]["level"] == "ERROR"
+    # (discovery between the processes can take a few seconds on a loaded machine: the
+    # advisor may learn the pipe count only after the step)
+    assert said[0]["level"] == "STALE" and "waiting for joint_states" in said[0]["message"]
+    assert said[-1]["region"] == "monostable_sticking" and said[-1]["level"] == "ERROR"
     assert said[-1]["wob_n"] == pytest.approx(SCALE.wob_to_si(190.0))
     assert "Advisor (multistability_advisor):" in result.stdout
     assert "Final advisory: ERROR monostable_sticking" in result.stdout

@@ -266,10 +266,9 @@ def _nearest_crossing(grid: FloatArray, values: FloatArray, eps: float, ups: flo
     tuple[float, int] | None
 ):
     """The crossing ``values(e) = ups`` of the polyline nearest to ``eps`` and its segment."""
-    diff = values - ups
+    diff = values - ups  # NaN where the curve does not exist: NaN comparisons are False
     d0, d1 = diff[:-1], diff[1:]
-    with np.errstate(invalid="ignore"):
-        candidates = np.isfinite(d0) & np.isfinite(d1) & (d0 * d1 <= 0.0) & (d0 != d1)
+    candidates = (np.minimum(d0, d1) <= 0.0) & (np.maximum(d0, d1) >= 0.0) & (d0 != d1)
     segments = np.nonzero(candidates)[0]
     if segments.size == 0:
         return None
@@ -281,7 +280,7 @@ def _nearest_crossing(grid: FloatArray, values: FloatArray, eps: float, ups: flo
 
 def _crossing_eps(boundaries: Boundaries, name: str, eps: float, ups: float) -> float:
     """``eps`` of the crossing of curve ``name`` with ``ups = const`` nearest to ``eps``;
-    closed forms are refined to 1e-8 on the exact curve, F2/GR-SL are linear between
+    closed forms are refined to 1e-6 on the exact curve, F2/GR-SL are linear between
     samples (as the boundaries define them). NaN where there is none."""
     curve = boundaries.curves()[name]
     found = _nearest_crossing(curve.eps, curve.ups, eps, ups)
@@ -294,7 +293,7 @@ def _crossing_eps(boundaries: Boundaries, name: str, eps: float, ups: float) -> 
     fa = boundaries.curve_torque(name, a) - ups
     fb = boundaries.curve_torque(name, b) - ups
     if math.isfinite(fa) and math.isfinite(fb) and fa * fb < 0.0:
-        return float(brentq(lambda e: boundaries.curve_torque(name, e) - ups, a, b, xtol=1e-8))
+        return float(brentq(lambda e: boundaries.curve_torque(name, e) - ups, a, b, xtol=1e-6))
     return crossing
 
 
@@ -326,7 +325,7 @@ def _monostable_wob(boundaries: Boundaries, ups: float) -> float:
         at_lo, at_hi = gap(lo), gap(hi)
         if at_lo > 0.0 or at_hi <= 0.0:
             return math.nan
-        return float(brentq(gap, lo, hi, xtol=1e-8))
+        return float(brentq(gap, lo, hi, xtol=1e-6))
     except BoundaryCoverageError:
         return math.nan
 
@@ -389,9 +388,9 @@ def recommend(
                 f"{scale.wob_to_si(floor):.6g} N it needs "
                 f"{scale.torque_to_si(required(floor)):.6g} N m"
             )
-        lowered = float(brentq(lambda e: required(e) - max_ups, floor, eps, xtol=1e-8))
+        lowered = float(brentq(lambda e: required(e) - max_ups, floor, eps, xtol=1e-6))
         while required(lowered) > max_ups and lowered > floor:
-            lowered = max(floor, lowered - 1e-8 * max(1.0, lowered))
+            lowered = max(floor, lowered - 1e-6)
         return result(max_ups, lowered, Action.RAISE_TORQUE_LOWER_WOB,
                       settings.max_surface_torque_nm, scale.wob_to_si(lowered))
     except BoundaryCoverageError as error:
@@ -484,6 +483,8 @@ def _describe(
     if rec is not None and rec.action is not Action.HOLD:
         change = f"raise the surface torque to {rec.command.surface_torque_nm:.6g} N m " \
                  f"({rec.torque_change_nm:+.4g} N m)"
+        if attractors == (ROTATION,):
+            change = "closer to the boundary than the margins: " + change
         if rec.action is Action.RAISE_TORQUE_LOWER_WOB:
             change += f" and lower the WOB to {rec.command.wob_n:.6g} N " \
                       f"({rec.wob_change_n:+.4g} N; the torque limit forces it)"

@@ -4,9 +4,10 @@ A thin adapter around :mod:`drillstring_twin.analysis.advice`. The node
 (``multistability_advisor``) follows the commands on ``cmd/surface_torque`` and
 ``cmd/wob``, the twin's ``regime`` and its pipe count (``len(joint_states.name) - 3``),
 and publishes ``advisory`` (diagnostic_msgs/DiagnosticArray, one status; keys in the
-README) on every change of command, regime or pipe count (at most every
-``MIN_ADVISORY_INTERVAL_S``; changes in between are coalesced) and every second, plus the
+README) on every change of command, regime or pipe count (changes arriving together, or
+faster than one per ``MIN_ADVISORY_INTERVAL_S``, are coalesced) and every second, plus the
 recommendation on ``advisor/recommended_surface_torque`` and ``advisor/recommended_wob``.
+At exit it prints the changes of its level and region (:func:`format_history`).
 With ``auto_apply`` it publishes the recommendation on the command topics itself, moving
 towards it at most at the configured rates (on the node's clock: simulated time with
 ``use_sim_time``).
@@ -19,6 +20,7 @@ refused unless they were computed for those model parameters.
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import sys
@@ -75,7 +77,8 @@ HEARTBEAT_PERIOD_S = 1.0
 """Wall-clock period of the advisory heartbeat."""
 
 MIN_ADVISORY_INTERVAL_S = 0.01
-"""Changes closer together than this (wall seconds) are coalesced into one advisory."""
+"""At most one advisory per this many wall seconds for changes (a command stream is
+coalesced); the heartbeat comes on top."""
 
 OWN_ECHOES = 1000
 """Commands this node published whose echo on the command topics is still expected."""
@@ -89,8 +92,13 @@ PIPE_COUNT_QOS = QoSProfile(
     reliability=ReliabilityPolicy.BEST_EFFORT,
     durability=DurabilityPolicy.VOLATILE,
 )
-"""joint_states is read only for its names: the latest sample is enough (best effort is
-served by the simulator's reliable publisher)."""
+"""joint_states is read only for its names and stamp: the latest sample is enough (best
+effort is served by the simulator's reliable publisher)."""
+
+SAMPLE_PERIOD_S = 0.05
+"""Wall seconds between reads of the latest joint_states sample. The subscription lives
+on a helper node whose executor is only polled at this period, so the kHz stream (at high
+real-time factors) wakes nothing in between: DDS keeps the latest sample."""
 
 _MODEL_NAMES = tuple(f.name for f in fields(ModelParameters) if f.name != "n_pipes")
 _SCALE_NAMES = tuple(f.name for f in fields(SIScale))
@@ -186,7 +194,8 @@ class AdvisorConfig:
 
 @dataclass(frozen=True)
 class AdvisoryChange:
-    """A change of the advisory's level or region, at a time of the node's clock."""
+    """A change of the advisory's level or region, at the twin's time (the stamp of the
+    latest joint_states read; NaN before the first)."""
 
     time_s: float
     level: str
@@ -200,7 +209,7 @@ class AdvisoryChange:
 def format_history(changes: list[AdvisoryChange]) -> str:
     """What the advisor said during a run: one line per change of level or region."""
     lines = [f"Advisor ({ADVISOR_NODE_NAME}): {len(changes)} changes of level or region "
-             "(time on the node's clock; simulated with use_sim_time)"]
+             "(at the twin's simulated time, to within the joint_states sampling)"]
     for change in changes:
         lines.append(
             f"  {change.time_s:8.1f} s  {change.level:<5s} {change.region:<28s} "
@@ -249,7 +258,7 @@ class AdvisorNode(Node):
         self._n_pipes: int | None = None
         self._advice: Advice | None = None
         self._dirty = False
-        self._last_advisory_wall = -math.inf
+        self._last_change_wall = -math.inf  # the last advisory made for a change
         self._last_apply_ns: int | None = None
         self._own: dict[str, deque[float]] = {
             axis: deque(maxlen=OWN_ECHOES) for axis in ("surface_torque", "wob")
@@ -257,6 +266,7 @@ class AdvisorNode(Node):
         self.advisories = 0
         self.history: list[AdvisoryChange] = []
         self._received = 0
+        self._twin_time_s = math.nan
         self._rejections = 0
 
         self._advisory_pub = self.create_publisher(DiagnosticArray, ADVISORY_TOPIC, LATCHED_QOS)
@@ -269,12 +279,24 @@ class AdvisorNode(Node):
         self.create_subscription(Float64, SURFACE_TORQUE_TOPIC, self._on_torque, COMMAND_QOS)
         self.create_subscription(Float64, WOB_TOPIC, self._on_wob, COMMAND_QOS)
         self.create_subscription(String, REGIME_TOPIC, self._on_regime, LATCHED_QOS)
-        self.create_subscription(
+        self._sampler = Node(
+            f"_{self.get_name()}_joint_states", context=self.context,
+            namespace=self.get_namespace(), start_parameter_services=False,
+        )
+        self._sampler.create_subscription(
             JointState, JOINT_STATES_TOPIC, self._on_joint_states, PIPE_COUNT_QOS
         )
+        self._sampler_executor = SingleThreadedExecutor(context=self.context)
+        self._sampler_executor.add_node(self._sampler)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(HEARTBEAT_PERIOD_S, self.publish_advisory, clock=steady)
-        self.create_timer(MIN_ADVISORY_INTERVAL_S, self._flush, clock=steady)
+        self.create_timer(SAMPLE_PERIOD_S, self._read_joint_states, clock=steady)
+        self.create_timer(HEARTBEAT_PERIOD_S, self._heartbeat, clock=steady)
+        # a change is assessed when the executor next wakes, after the messages that are
+        # ready then (a torque and a WOB command sent together make one advisory) ...
+        self._batch = self.create_guard_condition(self._flush)
+        # ... or, when the last advisory is too recent, once the interval has passed
+        self._cap_timer = self.create_timer(MIN_ADVISORY_INTERVAL_S, self._flush, clock=steady)
+        self._cap_timer.cancel()  # one-shot: armed while a change waits
         self.create_timer(1.0 / self._config.auto_apply_rate_hz, self._auto_apply_step)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._accept_parameters)
@@ -335,7 +357,18 @@ class AdvisorNode(Node):
             self._observed = message.data
             self._changed()
 
+    def _read_joint_states(self) -> None:
+        self._sampler_executor.spin_once(timeout_sec=0.0)
+
+    def destroy_node(self) -> None:
+        """Destroy the joint_states helper node too."""
+        self._sampler_executor.shutdown(timeout_sec=1.0)
+        self._sampler.destroy_node()
+        super().destroy_node()  # type: ignore[no-untyped-call]
+
     def _on_joint_states(self, message: JointState) -> None:
+        stamp = message.header.stamp
+        self._twin_time_s = stamp.sec + 1e-9 * stamp.nanosec
         n_pipes = len(message.name) - EXTRA_JOINTS
         if n_pipes < 1:
             self._logger.warning(
@@ -350,13 +383,17 @@ class AdvisorNode(Node):
             self._changed()
 
     def _changed(self) -> None:
-        """Publish now, or coalesce with the advisory just published (see the module doc)."""
-        if time.perf_counter() - self._last_advisory_wall >= MIN_ADVISORY_INTERVAL_S:
-            self.publish_advisory()
+        """Schedule an advisory (see the constructor)."""
+        if self._dirty:
+            return
+        self._dirty = True
+        if time.perf_counter() - self._last_change_wall < MIN_ADVISORY_INTERVAL_S:
+            self._cap_timer.reset()
         else:
-            self._dirty = True
+            self._batch.trigger()
 
     def _flush(self) -> None:
+        self._cap_timer.cancel()
         if self._dirty:
             self.publish_advisory()
 
@@ -384,10 +421,15 @@ class AdvisorNode(Node):
         """The latest advice published."""
         return self._advice
 
-    def publish_advisory(self) -> None:
+    def _heartbeat(self) -> None:
+        """The 1 Hz advisory: the last assessment again (a pending change has its own)."""
+        self.publish_advisory(reassess=False)
+
+    def publish_advisory(self, reassess: bool = True) -> None:
         """Assess the current inputs and publish the advisory and the recommendation."""
-        self._dirty = False
-        advice = self._assess()
+        if reassess:
+            self._dirty = False
+        advice = self._assess() if reassess or self._advice is None else self._advice
         if self._advice is None or (advice.level, advice.region) != (
             self._advice.level, self._advice.region
         ):
@@ -397,7 +439,7 @@ class AdvisorNode(Node):
             else:
                 self._logger.warning(text)
             self.history.append(AdvisoryChange(
-                1e-9 * self.get_clock().now().nanoseconds, advice.level.name, advice.region,
+                self._twin_time_s, advice.level.name, advice.region,
                 advice.observed_regime, advice.command.surface_torque_nm, advice.command.wob_n,
                 advice.message,
             ))
@@ -415,7 +457,8 @@ class AdvisorNode(Node):
         message = DiagnosticArray(status=[status])
         message.header.stamp = self.get_clock().now().to_msg()
         self._advisory_pub.publish(message)
-        self._last_advisory_wall = time.perf_counter()
+        if reassess:
+            self._last_change_wall = time.perf_counter()
         self.advisories += 1
         if advice.recommendation is not None:
             target = advice.recommendation.command
@@ -431,7 +474,11 @@ class AdvisorNode(Node):
         target = str(self.get_parameter("summary_json").value)
         if target:
             Path(target).parent.mkdir(parents=True, exist_ok=True)
-            record = {"changes": [asdict(change) for change in self.history]}
+            changes = [asdict(change) for change in self.history]
+            for change in changes:  # JSON has no NaN
+                if math.isnan(change["time_s"]):
+                    change["time_s"] = None
+            record = {"changes": changes}
             Path(target).write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
         return text
 
@@ -501,6 +548,7 @@ def main(args: list[str] | None = None) -> int:
         return 2
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    gc.freeze()  # what start-up made lives on: later collections need not scan it
     try:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -512,7 +560,7 @@ def main(args: list[str] | None = None) -> int:
             raise
     finally:
         node.report()
-        node.destroy_node()  # type: ignore[no-untyped-call]
+        node.destroy_node()
         try_shutdown()
     return 0
 

@@ -1,7 +1,8 @@
 """The main job (``./run.sh``): the simulator, the advisor and a scenario, as processes.
 
-The advisor follows the twin on simulated time and, when stopped, prints the changes of
-its advisory's level and region (and writes them beside the scenario's summary).
+The advisor (advisory only) follows the twin and, when stopped, prints the changes of its
+advisory's level and region at the twin's time (and writes them beside the scenario's
+summary).
 The simulator starts paused with the scenario's simulator parameters and initial commands;
 the scenario resumes it, plays its profile on simulated time and prints the regimes the
 twin passed through. The real-time factor is chosen so that the profile takes about
@@ -84,13 +85,14 @@ def advisor_arguments(
 ) -> list[str]:
     """``--ros-args`` of the advisor: the simulator's config file, the profile's and the
     user's values of the parameters the two nodes share (model, SI scales, limits, initial
-    commands), simulated time, and where to write what it said."""
+    commands), and where to write what it said. (No ``use_sim_time``: advisory only, and
+    /clock at the job's real-time factor would cost it a large share of a core.)"""
     from .advisor import ADVISOR_SPECS
 
     torque, wob = profile.commands_at(0.0)
     shared = {k: v for k, v in profile.simulator.items() if k in ADVISOR_SPECS}
     values = {**shared, "initial_surface_torque_nm": torque, "initial_wob_n": wob,
-              "use_sim_time": True, "summary_json": summary_json}
+              "summary_json": summary_json}
     arguments = ["--params-file", str(config_file("simulator.yaml"))]
     for name, value in values.items():
         arguments += _parameter(name, value)
