@@ -58,7 +58,7 @@ def time_response(
     torque = np.asarray(bit_torque, dtype=float)
     lower.plot(t, torque, color="tab:green", lw=1.0, label="torque on bit")
     static = np.broadcast_to(np.asarray(static_torque, dtype=float), t.shape)
-    lower.plot(t, static, "k--", lw=0.8, label="static friction mu_sb eps")
+    lower.plot(t, static, "k--", lw=0.8, label="static friction (break-away)")
     lower.set_ylabel(torque_label)
     lower.set_xlabel(time_label)
     lower.legend(loc="upper right", fontsize="small")

@@ -356,7 +356,7 @@ def test_main_job_prints_what_the_advisor_said(tmp_path: Path, ros_domain_id: in
     summary = tmp_path / "scenario_summary.json"
     result = subprocess.run(
         [sys.executable, "-P", "-m", "drillstring_twin.nodes.main_job", "--scenario", str(path),
-         "--real-time-factor", "20.0", "--summary-json", str(summary)],
+         "--real-time-factor", "20.0", "--summary-json", str(summary), "--bag", ""],
         capture_output=True, text=True, timeout=180, check=False,
     )
     assert result.returncode == 0, result.stdout + result.stderr

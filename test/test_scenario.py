@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from drillstring_twin.bags.info import bag_info
 from drillstring_twin.model import DrillString, ModelParameters, SIScale, equilibrium_branch
 from drillstring_twin.nodes.scenario import (
     Breakpoints,
@@ -141,11 +142,20 @@ def test_main_job_runs_simulator_and_scenario(tmp_path: Path, ros_domain_id: int
     summary = tmp_path / "summary.json"
     result = subprocess.run(
         [sys.executable, "-P", "-m", "drillstring_twin.nodes.main_job", "--scenario", str(path),
-         "--real-time-factor", "50.0", "--summary-json", str(summary)],
+         "--real-time-factor", "50.0", "--summary-json", str(summary),
+         "--bag", str(tmp_path / "run_bag")],
         capture_output=True, text=True, timeout=180, check=False,
     )
     assert result.returncode == 0, result.stdout + result.stderr
     assert "Traceback" not in result.stdout
+    # the run was recorded from its start (the scenario waited for the recorder)
+    assert f"main job: bag {tmp_path / 'run_bag'}" in result.stdout
+    assert (tmp_path / "run_bag.png").stat().st_size > 10_000
+    info = bag_info(tmp_path / "run_bag")
+    counts = {topic.name: topic.message_count for topic in info.topics}
+    assert counts["/joint_states"] >= 0.99 * 150.0 * 20.0
+    assert counts["/cmd/wob"] > 0 and counts["/clock"] > 0
+    assert [span.regime for span in info.regimes][-1] == "bit_sticking"
     record = json.loads(summary.read_text())
     regimes = [visit["regime"] for visit in record["regimes"]]
     assert regimes[0] == "constant_rotation"

@@ -102,7 +102,7 @@ def plot_bag(
         speed_label="angular speed [rad/s]",
         torque_label="torque on bit [N m]",
         regimes=bands,
-        title=f"{path.name}: static friction level mu_sb R_b WOB "
-        f"(mu_sb = {level.mu_sb:g}, R_b = {level.bit_radius:g} m, {level.source})",
+        title=f"{path.name}\nstatic friction mu_sb R_b WOB with mu_sb = {level.mu_sb:g}, "
+        f"R_b = {level.bit_radius:g} m ({level.source})",
     )
     return target, level

@@ -1,4 +1,7 @@
-"""The main job (``./run.sh``): the simulator, the advisor and a scenario, as processes.
+"""The main job (``./run.sh``): simulator, advisor, recorder and a scenario, as processes.
+
+The recorder records every topic of the run to a bag (``--bag``), which is summarised and
+plotted (Fig. 3 style, with the regime bands) once the run is over.
 
 The advisor (advisory only) follows the twin and, when stopped, prints the changes of its
 advisory's level and region at the twin's time (and writes them beside the scenario's
@@ -113,11 +116,19 @@ def job_processes(
     real_time_factor: float,
     summary_json: str,
     simulator_overrides: Sequence[str] = (),
+    bag: Path | None = None,
 ) -> list[JobProcess]:
-    """The processes of the main job (add new nodes here)."""
+    """The processes of the main job (add new nodes here). With ``bag``, a recorder records
+    every topic of the twin there, and the scenario starts only once the recorder and the
+    advisor subscribe to the commands and the joint states."""
     simulator = simulator_arguments(profile, real_time_factor, simulator_overrides)
     advisor = advisor_arguments(profile, simulator_overrides, _advisor_summary(summary_json))
+    recorders = [] if bag is None else [
+        JobProcess("recorder", _module("recorder", *_parameter("output", str(bag))))
+    ]
+    listeners = 1 + len(recorders)  # the advisor and the recorder, besides the simulator
     return [
+        *recorders,
         JobProcess("simulator", _module("simulator", *simulator)),
         JobProcess("advisor", _module("advisor", *advisor)),  # prints what it said at exit
         JobProcess(
@@ -127,10 +138,32 @@ def job_processes(
                 *_parameter("use_sim_time", True),
                 *_parameter("profile", str(profile_path)),
                 *_parameter("summary_json", summary_json),
+                *_parameter("min_command_subscribers", 1 + listeners),
+                *_parameter("min_state_subscribers", listeners),
             ),
             finishes=True,
         ),
     ]
+
+
+def _report_bag(bag: Path, out: IO[str]) -> int:
+    """After the run: summarise the recorded bag and plot it beside it; 0, or 1 on failure."""
+    from drillstring_twin.bags import BagError
+    from drillstring_twin.bags.info import bag_info
+    from drillstring_twin.bags.plot import plot_bag
+
+    try:
+        info = bag_info(bag)
+        png, _ = plot_bag(bag, bag.with_suffix(".png"))
+    except (BagError, OSError) as error:
+        out.write(f"main job: the recorded bag is not usable: {error}\n")
+        return 1
+    counts = ", ".join(f"{topic.name} {topic.message_count}" for topic in info.topics)
+    out.write(
+        f"main job: recorded {info.message_count} messages over {info.duration_s:.1f} s "
+        f"({counts})\nmain job: bag {bag}\nmain job: plot {png}\n"
+    )
+    return 0
 
 
 def _forward(prefix: str, stream: IO[str], out: IO[str], lock: threading.Lock) -> None:
@@ -225,6 +258,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="where the scenario writes its summary ('' for none; default %(default)s)",
     )
     parser.add_argument(
+        "--bag", default=f"out/run_{time.strftime('%Y%m%d_%H%M%S')}",
+        help="record the run to this bag directory, plotted to <bag>.png ('' for no "
+        "recording; default out/run_<date>_<time>)",
+    )
+    parser.add_argument(
         "-p", "--sim-param", action="append", default=[], metavar="NAME:=VALUE",
         help="extra simulator parameter (repeatable), e.g. -p publish_rate_hz:=50.0",
     )
@@ -248,9 +286,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"at real-time factor {rtf:.3g}",
         flush=True,
     )
-    processes = job_processes(path, profile, rtf, options.summary_json, options.sim_param)
+    bag = Path(options.bag) if options.bag else None
+    if bag is not None and bag.exists():
+        print(f"main job: {bag} exists already; choose another --bag", file=sys.stderr)
+        return 2
+    processes = job_processes(
+        path, profile, rtf, options.summary_json, options.sim_param, bag
+    )
     timeout = 3.0 * profile.duration_s / rtf + 120.0
-    return run_job(processes, timeout)
+    status = run_job(processes, timeout)
+    if bag is not None and status == 0:
+        status = _report_bag(bag, sys.stdout)
+    return status
 
 
 if __name__ == "__main__":

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 import rclpy
 import yaml
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -38,6 +38,7 @@ from .interface import (
     CLOCK_QOS,
     CLOCK_TOPIC,
     COMMAND_QOS,
+    JOINT_STATES_TOPIC,
     LATCHED_QOS,
     REGIME_TOPIC,
     SCENARIO_NODE_NAME,
@@ -274,6 +275,23 @@ class ScenarioNode(Node):
             ),
         )
         self.declare_parameter(
+            "min_command_subscribers", 1,
+            ParameterDescriptor(
+                description="start only when each command topic has this many subscribers "
+                "(the simulator, plus e.g. an advisor and a recorder)",
+                integer_range=[IntegerRange(from_value=1, to_value=100, step=1)],
+                read_only=True,
+            ),
+        )
+        self.declare_parameter(
+            "min_state_subscribers", 0,
+            ParameterDescriptor(
+                description="start only when joint_states has this many subscribers",
+                integer_range=[IntegerRange(from_value=0, to_value=100, step=1)],
+                read_only=True,
+            ),
+        )
+        self.declare_parameter(
             "summary_json", "",
             ParameterDescriptor(description="also write the summary to this JSON file"),
         )
@@ -281,6 +299,8 @@ class ScenarioNode(Node):
         self.profile = ScenarioProfile.load(self.profile_path)
         self._pause_service = str(self.get_parameter("simulator_pause_service").value)
         self._startup_timeout = float(self.get_parameter("startup_timeout_s").value)
+        self._min_command_subscribers = int(self.get_parameter("min_command_subscribers").value)
+        self._min_state_subscribers = int(self.get_parameter("min_state_subscribers").value)
 
         self._torque_pub = self.create_publisher(Float64, SURFACE_TORQUE_TOPIC, COMMAND_QOS)
         self._wob_pub = self.create_publisher(Float64, WOB_TOPIC, COMMAND_QOS)
@@ -322,8 +342,9 @@ class ScenarioNode(Node):
     def _ready(self) -> bool:
         return (
             self._clock_seen
-            and self._torque_pub.get_subscription_count() > 0
-            and self._wob_pub.get_subscription_count() > 0
+            and self._torque_pub.get_subscription_count() >= self._min_command_subscribers
+            and self._wob_pub.get_subscription_count() >= self._min_command_subscribers
+            and self.count_subscribers(JOINT_STATES_TOPIC) >= self._min_state_subscribers
             and (self._pause_client is None or self._pause_client.service_is_ready())
         )
 
@@ -422,6 +443,12 @@ def main(args: list[str] | None = None) -> int:
         while not node.finished:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
+        node.interrupt()
+    except RuntimeError:
+        # SIGINT may shut the context down while the executor builds its wait set: rclpy
+        # then raises RCLError (a RuntimeError) instead of ExternalShutdownException
+        if node.context.ok():
+            raise
         node.interrupt()
     finally:
         node.destroy_node()  # type: ignore[no-untyped-call]

@@ -729,6 +729,11 @@ def main(args: list[str] | None = None) -> int:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # SIGINT may shut the context down while the executor builds its wait set: rclpy
+        # then raises RCLError (a RuntimeError) instead of ExternalShutdownException
+        if node.context.ok():
+            raise
     finally:
         node.stop()
         failure = node.failure
