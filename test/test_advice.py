@@ -135,11 +135,12 @@ def test_margins_agree_with_the_boundaries_and_have_their_signs(shipped: Boundar
     boundaries = shipped.select(1).boundaries
     eps, ups = 174.72, FIG4_UPS
     fast = {m.curve: m for m in curve_margins(boundaries, SCALE, eps, ups)}
-    reference = {m.curve: m for m in boundaries.margins(eps, ups)}
-    assert set(fast) == set(reference) == {"H", "F1", "BEB", "F2", "GR-SL"}
-    for name, margin in fast.items():
-        assert margin.torque_nm == pytest.approx(reference[name].torque_margin_nm(SCALE), abs=1e-6)
-        assert margin.wob_n == pytest.approx(reference[name].wob_margin_n(SCALE), abs=1e-3)
+    assert set(fast) == {"H", "F1", "BEB", "F2", "GR-SL"}
+    for name, margin in fast.items():  # in SI, the curve's own value at eps and its crossing
+        curve_ups = boundaries.curve_torque(name, eps)
+        assert margin.torque_nm == pytest.approx(SCALE.torque_to_si(ups - curve_ups), abs=1e-6)
+        crossing = eps - SCALE.wob_from_si(margin.wob_n)
+        assert boundaries.curve_torque(name, crossing) == pytest.approx(ups, abs=0.05)
     beb = fast["BEB"]  # below the BEB line (sticking possible): negative torque margin
     assert beb.torque_nm == pytest.approx(FIG4_TORQUE_NM - SCALE.torque_to_si(0.8 * eps))
     assert beb.torque_nm < 0.0 < beb.wob_n

@@ -37,7 +37,6 @@ from ..model import ModelParameters, ParameterError, Regime, SIScale
 from ..model.parameters import check_non_negative
 from .boundaries import (
     ATTRACTORS,
-    CLOSED_FORM_CURVES,
     ROTATION,
     Boundaries,
     BoundaryCoverageError,
@@ -262,56 +261,14 @@ class Recommendation:
     wob_margin_n: float  # W_mono(T) - W at the recommended command (NaN: beyond the range)
 
 
-def _nearest_crossing(grid: FloatArray, values: FloatArray, eps: float, ups: float) -> (
-    tuple[float, int] | None
-):
-    """The crossing ``values(e) = ups`` of the polyline nearest to ``eps`` and its segment."""
-    diff = values - ups  # NaN where the curve does not exist: NaN comparisons are False
-    d0, d1 = diff[:-1], diff[1:]
-    candidates = (np.minimum(d0, d1) <= 0.0) & (np.maximum(d0, d1) >= 0.0) & (d0 != d1)
-    segments = np.nonzero(candidates)[0]
-    if segments.size == 0:
-        return None
-    a, b = d0[segments], d1[segments]
-    crossings = grid[segments] + (grid[segments + 1] - grid[segments]) * a / (a - b)
-    best = int(np.argmin(np.abs(crossings - eps)))
-    return float(crossings[best]), int(segments[best])
-
-
-def _crossing_eps(boundaries: Boundaries, name: str, eps: float, ups: float) -> float:
-    """``eps`` of the crossing of curve ``name`` with ``ups = const`` nearest to ``eps``;
-    closed forms are refined to 1e-6 on the exact curve, F2/GR-SL are linear between
-    samples (as the boundaries define them). NaN where there is none."""
-    curve = boundaries.curves()[name]
-    found = _nearest_crossing(curve.eps, curve.ups, eps, ups)
-    if found is None:
-        return math.nan
-    crossing, segment = found
-    if name not in CLOSED_FORM_CURVES:
-        return crossing
-    a, b = float(curve.eps[segment]), float(curve.eps[segment + 1])
-    fa = boundaries.curve_torque(name, a) - ups
-    fb = boundaries.curve_torque(name, b) - ups
-    if math.isfinite(fa) and math.isfinite(fb) and fa * fb < 0.0:
-        return float(brentq(lambda e: boundaries.curve_torque(name, e) - ups, a, b, xtol=1e-6))
-    return crossing
-
-
 def curve_margins(
     boundaries: Boundaries, scale: SIScale, eps: float, ups: float
 ) -> tuple[CurveMargin, ...]:
-    """Margins to every curve of ``boundaries`` at the nondimensional point (SI results)."""
-    found = []
-    for name in boundaries.curves():
-        try:
-            torque = ups - boundaries.curve_torque(name, eps)
-        except BoundaryCoverageError:
-            torque = math.nan
-        found.append(CurveMargin(
-            name, scale.torque_to_si(torque),
-            scale.wob_to_si(eps - _crossing_eps(boundaries, name, eps, ups)),
-        ))
-    return tuple(found)
+    """Margins to every curve of ``boundaries`` at the nondimensional point, in SI."""
+    return tuple(
+        CurveMargin(m.curve, m.torque_margin_nm(scale), m.wob_margin_n(scale))
+        for m in boundaries.margins(eps, ups)
+    )
 
 
 def _monostable_wob(boundaries: Boundaries, ups: float) -> float:

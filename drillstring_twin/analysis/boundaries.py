@@ -420,17 +420,16 @@ class Boundaries:
 
 
 def _nearest_crossing(grid: FloatArray, values: FloatArray, eps: float, ups: float) -> float:
-    """``eps - e*`` for the crossing ``values(e*) = ups`` of the polyline nearest to ``eps``."""
+    """``eps - e*`` for the crossing ``values(e*) = ups`` of the polyline nearest to ``eps``
+    (NaN if none; NaN values, where the curve does not exist, never cross)."""
     diff = values - ups
-    best = math.nan
-    for i in range(grid.size - 1):
-        d0, d1 = diff[i], diff[i + 1]
-        if not (np.isfinite(d0) and np.isfinite(d1)) or d0 * d1 > 0.0 or d0 == d1:
-            continue
-        crossing = grid[i] + (grid[i + 1] - grid[i]) * d0 / (d0 - d1)
-        if math.isnan(best) or abs(eps - crossing) < abs(best):
-            best = eps - crossing
-    return best
+    d0, d1 = diff[:-1], diff[1:]
+    segments = np.nonzero((np.minimum(d0, d1) <= 0.0) & (np.maximum(d0, d1) >= 0.0) & (d0 != d1))[0]
+    if segments.size == 0:
+        return math.nan
+    a, b = d0[segments], d1[segments]
+    crossings = grid[segments] + (grid[segments + 1] - grid[segments]) * a / (a - b)
+    return float(eps - crossings[np.argmin(np.abs(eps - crossings))])
 
 
 def region_at(boundaries: Boundaries, eps: float, ups: float) -> Region:
