@@ -7,12 +7,9 @@ Exit codes: 0 success, 1 computation failed, 2 bad arguments.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from collections.abc import Sequence
-from pathlib import Path
-from typing import Any
 
 from . import model
 from .analysis import cli as analysis_cli
@@ -30,20 +27,12 @@ from .model import (
     initial_state,
     simulate,
 )
+from .output import write_json
 
 
 def _finite_or_none(value: float) -> float | None:
     """JSON has no NaN: undefined values are written as null."""
     return value if math.isfinite(value) else None
-
-
-def _write_json(document: dict[str, Any], target: str) -> None:
-    text = json.dumps(document, indent=2)
-    if target == "-":
-        sys.stdout.write(text + "\n")
-    else:
-        Path(target).parent.mkdir(parents=True, exist_ok=True)
-        Path(target).write_text(text + "\n")
 
 
 def _operating_point(args: argparse.Namespace, scale: SIScale) -> OperatingPoint:
@@ -87,7 +76,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
     print(f"mean bit speed:  {mean_speed * speed_unit:.6g} ({units[1]}, eq. (9), last {window:g})")
     print(f"events:          {len(trajectory.events)}")
     if args.json:
-        _write_json(
+        write_json(
             {
                 "regime": report.regime.value,
                 "ssi": _finite_or_none(report.ssi),
@@ -159,7 +148,7 @@ def _run_equilibria(args: argparse.Namespace) -> int:
         if not points:
             print("  no H, F1 or BEB point in the range")
     if args.json:
-        _write_json({"points": points}, args.json)
+        write_json({"points": points}, args.json)
     return 0
 
 

@@ -8,6 +8,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .output import save_figure
+
 REGIME_COLOURS = {
     "constant_rotation": "#cfe8cf",
     "stick_slip": "#f6d6b8",
@@ -70,9 +72,4 @@ def time_response(
         upper.legend(handles=[*upper.get_legend_handles_labels()[0], *handles], fontsize="small")
     if title:
         upper.set_title(title)
-    figure.tight_layout()
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(target, dpi=120)
-    plt.close(figure)
-    return target
+    return save_figure(figure, path)

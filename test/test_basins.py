@@ -25,8 +25,8 @@ from drillstring_twin.analysis.basins import (
     slice_states,
 )
 from drillstring_twin.analysis.boundaries import ROTATION, STICK_SLIP, STICKING
-from drillstring_twin.analysis.cli_regions import main as cli_main
 from drillstring_twin.analysis.parallel import Executor, run_tasks
+from drillstring_twin.cli import main as cli_main
 from drillstring_twin.model import (
     DrillString,
     HybridState,

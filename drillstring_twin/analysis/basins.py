@@ -56,6 +56,7 @@ from ..model import (
 )
 from ..model.equilibria import sticking_exists
 from ..model.parameters import check_finite, check_positive
+from ..output import save_figure
 from .boundaries import ROTATION, STICK_SLIP, STICKING
 from .parallel import Executor, run_tasks
 
@@ -490,9 +491,4 @@ def plot_basins(result: BasinResult, path: str | Path) -> Path:
         f"Basins of attraction, n = {result.params.n_pipes}, eps = {result.point.eps:g}, "
         f"ups = {result.point.ups:g}{status}"
     )
-    figure.tight_layout()
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(target, dpi=120)
-    plt.close(figure)
-    return target
+    return save_figure(figure, path)

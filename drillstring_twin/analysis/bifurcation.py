@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..model import DrillString, ParameterError, equilibrium_branch
+from ..output import save_figure
 from .continuation import Branch, Progress
 from .periodic import (
     OrbitError,
@@ -318,12 +319,7 @@ def plot_diagram(diagram: BifurcationDiagram, path: str | FilePath) -> FilePath:
     axes.set_xlim(*diagram.bounds)
     axes.legend(loc="best", fontsize=8)
     axes.grid(True, alpha=0.3)
-    target = FilePath(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    figure.tight_layout()
-    figure.savefig(target, dpi=120)
-    plt.close(figure)
-    return target
+    return save_figure(figure, path)
 
 
 @dataclass(frozen=True)

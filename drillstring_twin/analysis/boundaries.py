@@ -51,6 +51,7 @@ from scipy.optimize import brentq
 
 from ..model import DrillString, ModelParameters, ParameterError, SIScale, hopf_friction_slope
 from ..model.parameters import check_finite, check_non_negative
+from ..output import save_figure
 from .parallel import Executor, run_tasks
 
 FloatArray = NDArray[np.float64]
@@ -963,9 +964,4 @@ def plot_boundaries(
     missing = boundaries.missing_curves
     note = f" (stick-slip not assessed: {', '.join(missing)} missing)" if missing else ""
     axes.set_title(f"Stability boundaries, n = {boundaries.n_pipes}{note}")
-    figure.tight_layout()
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(target, dpi=120)
-    plt.close(figure)
-    return target
+    return save_figure(figure, path)

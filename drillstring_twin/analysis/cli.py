@@ -8,13 +8,12 @@ computed, 130 interrupted; bad arguments raise ``ParameterError``/``ValueError``
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
 from ..model import DrillString, ModelParameters
+from ..output import write_json
 from .bifurcation import (
     PAPER_CASES,
     BifurcationDiagram,
@@ -43,15 +42,6 @@ class _Progress:
             print(f"  ... {message}", file=sys.stderr, flush=True)
 
 
-def _write_json(document: dict[str, Any], target: str) -> None:
-    text = json.dumps(document, indent=2)
-    if target == "-":
-        sys.stdout.write(text + "\n")
-    else:
-        Path(target).parent.mkdir(parents=True, exist_ok=True)
-        Path(target).write_text(text + "\n")
-
-
 def _summary(diagram: BifurcationDiagram, out: Any) -> None:
     fixed_name = "ups" if diagram.vary == "eps" else "eps"
     low, high = diagram.bounds
@@ -78,7 +68,7 @@ def _run_bifurcation(args: argparse.Namespace) -> int:
     )
     _summary(diagram, sys.stderr if args.json == "-" else sys.stdout)
     if args.json:
-        _write_json(diagram.to_json(), args.json)
+        write_json(diagram.to_json(), args.json)
     if args.plot:
         plot_diagram(diagram, args.plot)
     if diagram.interrupted:

@@ -1,7 +1,6 @@
 """Subcommands ``boundaries``, ``region`` and ``basins`` of the ``drillstring-twin`` command.
 
-``register_cli(subparsers)`` adds them to the main parser (``drillstring_twin/cli.py``);
-``python -m drillstring_twin.analysis.cli_regions`` runs them on their own.
+``register_cli(subparsers)`` adds them to the main parser (``drillstring_twin/cli.py``).
 
 - ``boundaries --n N [N ...] --eps-range A B --out FILE [--plot PNG]``: the Fig. 8 curves,
   one boundary file per pipe count. With several ``--n`` the ``--out`` (and ``--plot``) path
@@ -24,7 +23,6 @@ import json
 import math
 import sys
 import time
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -291,19 +289,3 @@ def register_cli(subparsers: Any) -> None:
     basins.add_argument("--plot", metavar="PNG", help="write the Fig. 5-style picture")
     _add_parallel_options(basins)
     basins.set_defaults(func=_run_basins)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run one of these subcommands on its own (``python -m ...cli_regions``)."""
-    parser = argparse.ArgumentParser(prog="drillstring-twin")
-    register_cli(parser.add_subparsers(dest="command", required=True, metavar="COMMAND"))
-    args = parser.parse_args(argv)
-    try:
-        return int(args.func(args))
-    except (ParameterError, ValueError) as error:
-        print(f"drillstring-twin {args.command}: error: {error}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -36,7 +36,7 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParam
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -71,6 +71,7 @@ from .interface import (
     WOB_TOPIC,
 )
 from .resources import config_file
+from .runtime import spin_until_shutdown
 from .simulator_settings import PARAMETER_SPECS, ParameterSpec, ParameterValue
 
 HEARTBEAT_PERIOD_S = 1.0
@@ -550,14 +551,7 @@ def main(args: list[str] | None = None) -> int:
     executor.add_node(node)
     gc.freeze()  # what start-up made lives on: later collections need not scan it
     try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        # SIGINT shuts the context down while the executor may be building a wait set or
-        # taking a message: rclpy then raises RCLError/RuntimeError instead
-        if node.context.ok():
-            raise
+        spin_until_shutdown(executor, node)
     finally:
         node.report()
         node.destroy_node()

@@ -43,7 +43,7 @@ from rclpy.exceptions import (
     InvalidParameterTypeException,
     InvalidParameterValueException,
 )
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.utilities import try_shutdown
@@ -80,6 +80,7 @@ from .interface import (
     SURFACE_TORQUE_TOPIC,
     WOB_TOPIC,
 )
+from .runtime import spin_until_shutdown
 from .simulator_settings import (
     PARAMETER_SPECS,
     Apply,
@@ -726,14 +727,7 @@ def main(args: list[str] | None = None) -> int:
     executor.add_node(node)
     node.start()
     try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        # SIGINT may shut the context down while the executor builds its wait set: rclpy
-        # then raises RCLError (a RuntimeError) instead of ExternalShutdownException
-        if node.context.ok():
-            raise
+        spin_until_shutdown(executor, node)
     finally:
         node.stop()
         failure = node.failure
