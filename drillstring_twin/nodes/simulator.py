@@ -98,6 +98,11 @@ MAX_LAG_S = 0.5
 """When the loop falls this far (wall seconds) behind its deadlines it stops catching up
 and re-anchors the schedule (counted as a resync)."""
 
+SPIN_S = 1e-3
+"""The loop sleeps until this long (at most a quarter of the period) before a deadline,
+then spins to it: wake-ups from sleeps of several ms came up to 5 ms late on the reference
+machine."""
+
 STATS_SAMPLES = 2000
 """Recent latency and lateness samples kept for the percentiles in /diagnostics."""
 
@@ -305,10 +310,13 @@ class SimulatorNode(Node):
                     self._wake.wait(0.1)
                     self._wake.clear()
                     continue
+                spin = min(SPIN_S, 0.25 * self._wall_period())
                 remaining = deadline - time.perf_counter()
-                if remaining > 0.0 and self._wake.wait(remaining):
+                if remaining > spin and self._wake.wait(remaining - spin):
                     self._wake.clear()  # pause, stop or a pacing change: re-plan
                     continue
+                while time.perf_counter() < deadline:
+                    pass  # the last stretch spun: waking from a long sleep is late on a VM
                 if self.step_once() and deadline > -math.inf:
                     self._record_lateness(time.perf_counter() - deadline)
         except Exception as error:
@@ -329,6 +337,12 @@ class SimulatorNode(Node):
                 return -math.inf
             due_ns = self._clock_ns + self._settings.publish_period_ns - self._anchor_ns
             return self._anchor_wall + 1e-9 * due_ns / rtf
+
+    def _wall_period(self) -> float:
+        """Wall seconds between published states (0 at real-time factor 0)."""
+        settings = self._settings
+        rtf = settings.real_time_factor
+        return 1e-9 * settings.publish_period_ns / rtf if rtf > 0.0 else 0.0
 
     def _record_lateness(self, lateness: float) -> None:
         with self._lock:
