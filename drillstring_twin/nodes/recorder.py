@@ -304,6 +304,12 @@ def main(args: list[str] | None = None) -> int:
         except RecorderError as error:
             logger.error(str(error))
             status = 1
+        except RuntimeError as error:
+            # SIGINT/SIGTERM may shut the context down while the executor builds its wait
+            # set: rclpy then raises RCLError (a RuntimeError), a normal stop
+            if recorder.context.ok():
+                logger.error(f"recorder failed: {error!r}")
+                status = 1
         except Exception as error:  # keep what was recorded: close the bag below
             logger.error(f"recorder failed: {error!r}")
             status = 1
