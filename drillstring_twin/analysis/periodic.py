@@ -51,6 +51,7 @@ from ..model import (
     sticking_state,
 )
 from ..model import variational as var
+from ..model.kernel import friction_magnitude
 from ..model.parameters import check_positive
 from .continuation import (
     BifurcationPoint,
@@ -563,7 +564,8 @@ class TorsionalProblem:
         if self.path.vary == "ups":
             dparam[m] = 0.0  # the table torque does not act on the bit directly
         else:
-            weight = p_.mu_cb + (p_.mu_sb - p_.mu_cb) * math.exp(-p_.friction_decay * x0[-1])
+            # d(eq. (4) friction)/d(eps): the friction coefficient at the bit speed
+            weight = friction_magnitude(float(x0[-1]), 1.0, p_.mu_cb, p_.mu_sb, p_.friction_decay)
             dparam[m] = -weight / p_.gamma_b
         return Linearisation(residual, jac, dparam)
 

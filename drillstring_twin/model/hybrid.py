@@ -234,6 +234,6 @@ class DrillString:
     def friction_slope(self, speed: float, eps: float) -> float:
         """``q = -dT_b/dw = eps (mu_sb - mu_cb) a exp(-a |w|)`` for slip at ``speed``."""
         p = self.params
-        return eps * (p.mu_sb - p.mu_cb) * p.friction_decay * float(
-            np.exp(-p.friction_decay * abs(speed))
+        return float(
+            kernel.friction_slope(abs(speed), eps, p.mu_cb, p.mu_sb, p.friction_decay)
         )

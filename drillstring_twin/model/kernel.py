@@ -51,19 +51,24 @@ STATUS_EVENT_LIMIT = 1  # more events in one interval than the log holds (Zeno o
 EVENT_TIME_TOL = 1e-13
 _MAX_ROOT_ITERATIONS = 60
 
-# Dormand-Prince 5(4) coefficients (the 5th-order solution is propagated).
-_A21 = 1.0 / 5.0
-_A31, _A32 = 3.0 / 40.0, 9.0 / 40.0
-_A41, _A42, _A43 = 44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0
-_A51, _A52, _A53, _A54 = 19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0
-_A61, _A62, _A63, _A64, _A65 = (
-    9017.0 / 3168.0,
-    -355.0 / 33.0,
-    46732.0 / 5247.0,
-    49.0 / 176.0,
-    -5103.0 / 18656.0,
+# Dormand-Prince 5(4) tableau; the 5th-order solution is propagated (row s of DP5_A holds
+# the coefficients of stage s + 2, DP5_B the weights of the step).
+DP5_A = np.array(
+    [
+        [1.0 / 5.0, 0.0, 0.0, 0.0, 0.0],
+        [3.0 / 40.0, 9.0 / 40.0, 0.0, 0.0, 0.0],
+        [44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0, 0.0, 0.0],
+        [19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0, 0.0],
+        [9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0, -5103.0 / 18656.0],
+    ]
 )
-_B1, _B3, _B4, _B5, _B6 = 35.0 / 384.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0
+DP5_B = np.array([35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0])
+_A21 = float(DP5_A[0, 0])
+_A31, _A32 = float(DP5_A[1, 0]), float(DP5_A[1, 1])
+_A41, _A42, _A43 = (float(c) for c in DP5_A[2, :3])
+_A51, _A52, _A53, _A54 = (float(c) for c in DP5_A[3, :4])
+_A61, _A62, _A63, _A64, _A65 = (float(c) for c in DP5_A[4])
+_B1, _B3, _B4, _B5, _B6 = (float(DP5_B[i]) for i in (0, 2, 3, 4, 5))
 
 
 @jit
@@ -77,6 +82,46 @@ def friction_magnitude(slip: float, eps: float, mu_c: float, mu_s: float, decay:
     """``[mu_cb + (mu_sb - mu_cb) exp(-a s)] eps``: the slip friction of eq. (4) and (6) at the
     slip speed ``s = mode * w_b`` (``|w_b|`` in slip; smooth, not kinked, through ``s = 0``)."""
     return (mu_c + (mu_s - mu_c) * math.exp(-decay * slip)) * eps
+
+
+@jit
+def friction_slope(slip: float, eps: float, mu_c: float, mu_s: float, decay: float) -> float:
+    """``q = -dT/ds = eps (mu_sb - mu_cb) a exp(-a s)``: the friction weakening of eq. (4)
+    at the slip speed ``s`` (negative damping on the bit in the slip Jacobian)."""
+    return eps * (mu_s - mu_c) * decay * math.exp(-decay * slip)
+
+
+@jit
+def chain_field(
+    x: FloatArray,
+    inv_inertia: FloatArray,
+    link_c: FloatArray,
+    link_k: FloatArray,
+    ground: FloatArray,
+    out: FloatArray,
+) -> float:
+    """The chain of eq. (3) without drive or friction: twist rates ``D w`` and accelerations
+    ``-J^-1 (C w + D^T k d)`` of the reduced state ``x`` (twists, speeds) into ``out``.
+
+    Returns the viscous dissipation ``sum c (w_i - w_{i+1})^2 + sum c_g w_i^2``. Being
+    linear, the same operator applied to a tangent vector is the linearised chain.
+    """
+    n = inv_inertia.size
+    w0 = n - 1
+    transmitted = 0.0  # torque of the link above the current disk
+    dissipation = 0.0
+    for i in range(n):
+        w_i = x[w0 + i]
+        torque = transmitted - ground[i] * w_i
+        dissipation += ground[i] * w_i * w_i
+        if i < n - 1:
+            relative = w_i - x[w0 + i + 1]
+            transmitted = link_k[i] * x[i] + link_c[i] * relative
+            torque -= transmitted
+            dissipation += link_c[i] * relative * relative
+            out[i] = relative
+        out[w0 + i] = torque * inv_inertia[i]
+    return dissipation
 
 
 @jit
@@ -113,19 +158,7 @@ def vector_field(
         # stages of the step that holds a stop event must not straddle the kink of |w_b|
         slip = mode * w_b
         bit_friction = mode * friction_magnitude(slip, eps, friction[0], friction[1], friction[2])
-    transmitted = 0.0  # torque of the link above the current disk
-    dissipation = 0.0
-    for i in range(n):
-        w_i = y[w0 + i]
-        torque = transmitted - ground[i] * w_i
-        dissipation += ground[i] * w_i * w_i
-        if i < n - 1:
-            relative = w_i - y[w0 + i + 1]
-            transmitted = link_k[i] * y[i] + link_c[i] * relative
-            torque -= transmitted
-            dissipation += link_c[i] * relative * relative
-            out[i] = relative
-        out[w0 + i] = torque * inv_inertia[i]
+    dissipation = chain_field(y, inv_inertia, link_c, link_k, ground, out)
     out[w0] += ups * inv_inertia[0]
     if mode == 0:
         out[w0 + n - 1] = 0.0
@@ -207,29 +240,30 @@ def rk_step(
 
 
 @jit
-def _hermite_dips_below_zero(g0: float, d0: float, g1: float, d1: float) -> bool:
-    """Whether the cubic Hermite interpolant on [0, 1] (values g, slopes d) has an interior
-    minimum at or below zero, while both end values are positive."""
-    if not (d0 < 0.0 and d1 > 0.0):
-        return False
-    # p(s) = g0 + d0 s + c2 s^2 + c3 s^3
+def hermite_interior_minimum(g0: float, d0: float, g1: float, d1: float) -> tuple[float, float]:
+    """Lowest local minimum in (0, 1] of the cubic Hermite interpolant on [0, 1] with end
+    values ``g`` and end slopes ``d`` (scaled to the unit interval): (value, position), or
+    (inf, nan) when it has none there."""
+    # p(s) = g0 + d0 s + c2 s^2 + c3 s^3; a minimum where p'(s) = 0 and p''(s) > 0
     c2 = 3.0 * (g1 - g0) - 2.0 * d0 - d1
     c3 = 2.0 * (g0 - g1) + d0 + d1
-    # p'(s) = d0 + 2 c2 s + 3 c3 s^2 = 0
-    s_min = -1.0
+    best, where = math.inf, math.nan
     if abs(c3) < 1e-300:
         if c2 > 0.0:
-            s_min = -d0 / (2.0 * c2)
-    else:
-        disc = c2 * c2 - 3.0 * c3 * d0
-        if disc >= 0.0:
-            root = math.sqrt(disc)
-            for s in ((-c2 + root) / (3.0 * c3), (-c2 - root) / (3.0 * c3)):
-                if 0.0 < s < 1.0 and 2.0 * c2 + 6.0 * c3 * s > 0.0:
-                    s_min = s
-    if not 0.0 < s_min < 1.0:
-        return False
-    return g0 + s_min * (d0 + s_min * (c2 + s_min * c3)) <= 0.0
+            s = -d0 / (2.0 * c2)
+            if 0.0 < s <= 1.0:
+                best, where = g0 + s * (d0 + s * c2), s
+        return best, where
+    disc = c2 * c2 - 3.0 * c3 * d0
+    if disc < 0.0:
+        return best, where
+    root = math.sqrt(disc)
+    for s in ((-c2 + root) / (3.0 * c3), (-c2 - root) / (3.0 * c3)):
+        if 0.0 < s <= 1.0 and 2.0 * c2 + 6.0 * c3 * s > 0.0:
+            value = g0 + s * (d0 + s * (c2 + s * c3))
+            if value < best:
+                best, where = value, s
+    return best, where
 
 
 @jit
@@ -358,7 +392,7 @@ def _earliest_event(
                     0.0, g0, h, g1, False, y0, k1, mode, which, ups, eps, inv_inertia, link_c,
                     link_k, ground, friction, stages, y_out, dy_out,
                 )
-        elif g0 > 0.0 and _hermite_dips_below_zero(g0, s0 * h, g1, s1 * h):
+        elif g0 > 0.0 and hermite_interior_minimum(g0, s0 * h, g1, s1 * h)[0] <= 0.0:
             t_min = _bracketed_root(
                 0.0, s0, h, s1, True, y0, k1, mode, which, ups, eps, inv_inertia, link_c,
                 link_k, ground, friction, stages, y_out, dy_out,

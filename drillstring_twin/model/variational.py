@@ -18,7 +18,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._jit import jit
-from .kernel import SLIP_FORWARD, friction_magnitude, vector_field
+from .kernel import (
+    DP5_A,
+    DP5_B,
+    SLIP_FORWARD,
+    chain_field,
+    friction_magnitude,
+    friction_slope,
+    hermite_interior_minimum,
+    vector_field,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -26,51 +35,22 @@ PARAM_NONE = 0
 PARAM_UPS = 1
 PARAM_EPS = 2
 
-# Dormand-Prince 5(4) tableau (the 5th-order solution), as in kernel.rk_step.
-_A = np.array(
-    [
-        [0.2, 0.0, 0.0, 0.0, 0.0],
-        [3.0 / 40.0, 9.0 / 40.0, 0.0, 0.0, 0.0],
-        [44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0, 0.0, 0.0],
-        [19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0, 0.0],
-        [9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0, -5103.0 / 18656.0],
-    ]
-)
-_B = np.array([35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0])
-
-
 @jit
 def _tangent_field(
     rows: FloatArray,
-    friction_slope: float,
+    slope: float,
     inv_inertia: FloatArray,
     link_c: FloatArray,
     link_k: FloatArray,
     ground: FloatArray,
     out: FloatArray,
 ) -> None:
-    """``out[r] = A(q) rows[r]`` for every row: the slip Jacobian of eq. (5) (reduced state)."""
+    """``out[r] = A(q) rows[r]`` for every row: the slip Jacobian of eq. (5) (reduced state),
+    the linear chain plus the friction weakening ``q`` as negative damping on the bit."""
     n = inv_inertia.size
-    w0 = n - 1
     for r in range(rows.shape[0]):
-        transmitted = 0.0
-        for i in range(n):
-            w_i = rows[r, w0 + i]
-            torque = transmitted - ground[i] * w_i
-            if i < n - 1:
-                relative = w_i - rows[r, w0 + i + 1]
-                transmitted = link_k[i] * rows[r, i] + link_c[i] * relative
-                torque -= transmitted
-                out[r, i] = relative
-            out[r, w0 + i] = torque * inv_inertia[i]
-        out[r, w0 + n - 1] += friction_slope * rows[r, w0 + n - 1] * inv_inertia[n - 1]
-
-
-@jit
-def _friction_slope(w_b: float, eps: float, friction: FloatArray) -> float:
-    """``q = -dT_b/dw_b = eps (mu_sb - mu_cb) a exp(-a w_b)`` for forward slip."""
-    decay = float(friction[2])
-    return eps * float(friction[1] - friction[0]) * decay * math.exp(-decay * w_b)
+        chain_field(rows[r], inv_inertia, link_c, link_k, ground, out[r])
+        out[r, 2 * n - 2] += slope * rows[r, 2 * n - 2] * inv_inertia[n - 1]
 
 
 @jit
@@ -93,8 +73,8 @@ def _augmented_field(
     n = inv_inertia.size
     vector_field(y, SLIP_FORWARD, ups, eps, inv_inertia, link_c, link_k, ground, friction, dy)
     w_b = y[2 * n - 2]
-    _tangent_field(rows, _friction_slope(w_b, eps, friction), inv_inertia, link_c, link_k,
-                   ground, drows)
+    slope = friction_slope(w_b, eps, friction[0], friction[1], friction[2])
+    _tangent_field(rows, slope, inv_inertia, link_c, link_k, ground, drows)
     last = rows.shape[0] - 1
     if param == PARAM_UPS:
         drows[last, n - 1] += inv_inertia[0]
@@ -102,32 +82,6 @@ def _augmented_field(
         drows[last, 2 * n - 2] -= (
             friction_magnitude(w_b, 1.0, friction[0], friction[1], friction[2]) * inv_inertia[n - 1]
         )
-
-
-@jit
-def _interior_minimum(g0: float, d0: float, g1: float, d1: float) -> tuple[float, float]:
-    """Lowest local minimum in (0, 1] of the cubic Hermite interpolant with values ``g`` and
-    scaled slopes ``d`` (where its derivative vanishes): (value, position), or (inf, nan)."""
-    c2 = 3.0 * (g1 - g0) - 2.0 * d0 - d1
-    c3 = 2.0 * (g0 - g1) + d0 + d1
-    best, where = math.inf, math.nan
-    # p'(s) = d0 + 2 c2 s + 3 c3 s^2, a minimum where p' = 0 and p'' = 2 c2 + 6 c3 s > 0
-    if abs(c3) < 1e-300:
-        if c2 > 0.0:
-            s = -d0 / (2.0 * c2)
-            if 0.0 < s <= 1.0:
-                best, where = g0 + s * (d0 + s * c2), s
-        return best, where
-    disc = c2 * c2 - 3.0 * c3 * d0
-    if disc < 0.0:
-        return best, where
-    root = math.sqrt(disc)
-    for s in ((-c2 + root) / (3.0 * c3), (-c2 - root) / (3.0 * c3)):
-        if 0.0 < s <= 1.0 and 2.0 * c2 + 6.0 * c3 * s > 0.0:
-            value = g0 + s * (d0 + s * (c2 + s * c3))
-            if value < best:
-                best, where = value, s
-    return best, where
 
 
 @jit
@@ -176,30 +130,30 @@ def slip_flow(
             for j in range(m):
                 acc = 0.0
                 for c in range(s + 1):
-                    acc += _A[s, c] * stage_y[c, j]
+                    acc += DP5_A[s, c] * stage_y[c, j]
                 y_tmp[j] = y[j] + h * acc
             for a in range(k):
                 for j in range(r):
                     acc = 0.0
                     for c in range(s + 1):
-                        acc += _A[s, c] * stage_t[c, a, j]
+                        acc += DP5_A[s, c] * stage_t[c, a, j]
                     t_tmp[a, j] = tangents[a, j] + h * acc
             _augmented_field(y_tmp, t_tmp, param, ups, eps, inv_inertia, link_c, link_k,
                              ground, friction, stage_y[s + 1], stage_t[s + 1])
         for j in range(m):
             acc = 0.0
             for c in range(6):
-                acc += _B[c] * stage_y[c, j]
+                acc += DP5_B[c] * stage_y[c, j]
             y[j] += h * acc
         for a in range(k):
             for j in range(r):
                 acc = 0.0
                 for c in range(6):
-                    acc += _B[c] * stage_t[c, a, j]
+                    acc += DP5_B[c] * stage_t[c, a, j]
                 tangents[a, j] += h * acc
         _augmented_field(y, tangents, param, ups, eps, inv_inertia, link_c, link_k, ground,
                          friction, stage_y[0], stage_t[0])
-        value, where = _interior_minimum(
+        value, where = hermite_interior_minimum(
             w_start, slope_start * h, y[w_index], stage_y[0, w_index] * h
         )
         at_start = step == 0 and where < 1e-6
