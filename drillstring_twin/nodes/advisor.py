@@ -212,8 +212,9 @@ def format_history(changes: list[AdvisoryChange]) -> str:
     lines = [f"Advisor ({ADVISOR_NODE_NAME}): {len(changes)} changes of level or region "
              "(at the twin's simulated time, to within the joint_states sampling)"]
     for change in changes:
+        when = f"{change.time_s:8.1f} s" if math.isfinite(change.time_s) else f"{'-':>8} s"
         lines.append(
-            f"  {change.time_s:8.1f} s  {change.level:<5s} {change.region:<28s} "
+            f"  {when}  {change.level:<5s} {change.region:<28s} "
             f"torque {change.surface_torque_nm:7.1f} N m, WOB {change.wob_n / 1e3:6.2f} kN: "
             f"{change.message}"
         )
