@@ -9,20 +9,17 @@ import json
 import math
 import subprocess
 import sys
-import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
-import rclpy
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from ros_harness import RosHarness
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 
@@ -43,15 +40,11 @@ ADVISORY_PROBE_QOS = QoSProfile(
 )
 
 
-class Harness:
+class Harness(RosHarness):
     """A context, an executor, a probe node (publishes inputs, records outputs)."""
 
     def __init__(self, domain_id: int) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.probe = Node("probe", context=self.context)
-        self.executor.add_node(self.probe)
+        super().__init__(domain_id)
         self.advisories: list[dict[str, Any]] = []
         self.recommended: list[tuple[str, float]] = []
         self.commands: list[tuple[str, float]] = []
@@ -95,17 +88,6 @@ class Harness:
         self.spin_until(lambda: bool(self.advisories))
         return node
 
-    def spin_until(self, condition: Callable[[], bool], timeout: float = 10.0) -> None:
-        deadline = time.monotonic() + timeout
-        while not condition():
-            assert time.monotonic() < deadline, "timed out waiting for a condition"
-            self.executor.spin_once(timeout_sec=0.01)
-
-    def spin_for(self, seconds: float) -> None:
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.01)
-
     def advisory_after(self, action: Callable[[], None], condition: Callable[
         [dict[str, Any]], bool
     ] = lambda a: True) -> dict[str, Any]:
@@ -128,9 +110,7 @@ class Harness:
                 node.stop()
             self.executor.remove_node(node)
             node.destroy_node()  # type: ignore[no-untyped-call]
-        self.executor.shutdown()
-        self.probe.destroy_node()  # type: ignore[no-untyped-call]
-        rclpy.shutdown(context=self.context)
+        self.shutdown()
 
 
 @pytest.fixture

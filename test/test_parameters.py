@@ -8,6 +8,7 @@ from typing import Any
 import pytest
 
 from drillstring_twin.model import ModelParameters, ParameterError, SIScale
+from drillstring_twin.model.parameters import command_refusal
 
 TABLE_1 = {
     "gamma_p": 3.08,
@@ -153,3 +154,25 @@ def test_si_round_trips_both_ways(quantity: str, value: float) -> None:
 def test_bad_si_scale_raises(overrides: dict[str, Any], message: str) -> None:
     with pytest.raises(ParameterError, match=message):
         SIScale(**overrides)
+
+
+@pytest.mark.parametrize(
+    ("value", "reason"),
+    [
+        (True, "is not a number"),
+        ("5", "is not a number"),
+        (math.nan, "is not finite"),
+        (math.inf, "is not finite"),
+        (-1.0, "is negative"),
+        (5.0, "is below the limit 10 N"),
+        (2e5, "is above the limit 100000 N"),
+    ],
+)
+def test_command_refusal_names_the_reason(value: object, reason: str) -> None:
+    refusal = command_refusal("wob", value, "N", 10.0, 1e5, non_negative=True)
+    assert refusal is not None and reason in refusal
+
+
+def test_command_refusal_accepts_values_in_range() -> None:
+    assert command_refusal("wob", 5e4, "N", 10.0, 1e5, non_negative=True) is None
+    assert command_refusal("surface torque", -20.0, "N m", -100.0, 100.0) is None

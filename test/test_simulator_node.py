@@ -9,19 +9,16 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+from ros_harness import RosHarness
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
@@ -53,15 +50,11 @@ UPS = 129.42
 TORQUE_NM = SCALE.torque_to_si(UPS)
 
 
-class Harness:
+class Harness(RosHarness):
     """A context, an executor, a probe node that records every topic, and helpers."""
 
     def __init__(self, domain_id: int) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.probe = Node("probe", context=self.context)
-        self.executor.add_node(self.probe)
+        super().__init__(domain_id)
         self.joint_states: list[JointState] = []
         self.wrenches: list[WrenchStamped] = []
         self.regimes: list[str] = []
@@ -94,17 +87,6 @@ class Harness:
             and self.sim.count_subscribers("joint_states") > 0
         )
         return self.sim
-
-    def spin_until(self, condition: Callable[[], bool], timeout: float = 10.0) -> None:
-        deadline = time.monotonic() + timeout
-        while not condition():
-            assert time.monotonic() < deadline, "timed out waiting for a condition"
-            self.executor.spin_once(timeout_sec=0.01)
-
-    def spin_for(self, seconds: float) -> None:
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.01)
 
     def command(self, torque_nm: float | None = None, wob_n: float | None = None) -> None:
         """Publish commands and wait until the simulator has queued them."""
@@ -157,9 +139,7 @@ class Harness:
             self.sim.stop()
             self.executor.remove_node(self.sim)
             self.sim.destroy_node()
-        self.executor.shutdown()
-        self.probe.destroy_node()
-        rclpy.shutdown(context=self.context)
+        self.shutdown()
 
 
 @pytest.fixture

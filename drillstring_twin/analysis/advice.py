@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 from scipy.optimize import brentq
 
 from ..model import ModelParameters, ParameterError, Regime, SIScale
-from ..model.parameters import check_non_negative
+from ..model.parameters import check_non_negative, command_refusal
 from .boundaries import (
     ATTRACTORS,
     ROTATION,
@@ -107,16 +107,9 @@ class AdviceSettings:
             ("WOB", wob_n, "N", self.min_wob_n, self.max_wob_n),
         )
         for what, value, unit, low, high in checks:
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                return f"{what} command {value!r} is not a number"
-            if not math.isfinite(value):
-                return f"{what} command {value} is not finite"
-            if what == "WOB" and value < 0.0:
-                return f"WOB command {value:g} N is negative"
-            if value < low:
-                return f"{what} command {value:g} {unit} is below the limit {low:g} {unit}"
-            if value > high:
-                return f"{what} command {value:g} {unit} is above the limit {high:g} {unit}"
+            refusal = command_refusal(what, value, unit, low, high, non_negative=what == "WOB")
+            if refusal is not None:
+                return refusal
         return None
 
 

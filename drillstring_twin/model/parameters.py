@@ -55,6 +55,25 @@ def check_pipe_count(value: Any) -> int:
     return value
 
 
+def command_refusal(
+    name: str, value: Any, unit: str, low: float, high: float, non_negative: bool = False
+) -> str | None:
+    """Why a command ``value`` (in ``unit``) is refused, or None: not a number, not finite,
+    negative where it must not be (the weight on bit), or outside ``[low, high]``.
+    Commands are refused, never clamped."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return f"{name} command {value!r} is not a number"
+    if not math.isfinite(value):
+        return f"{name} command {value} is not finite"
+    if non_negative and value < 0.0:
+        return f"{name} command {value:g} {unit} is negative"
+    if value < low:
+        return f"{name} command {value:g} {unit} is below the limit {low:g} {unit}"
+    if value > high:
+        return f"{name} command {value:g} {unit} is above the limit {high:g} {unit}"
+    return None
+
+
 _POSITIVE = ("gamma_p", "gamma_r", "gamma_b", "beta_p", "beta_r", "beta_b", "mu_sb")
 _NON_NEGATIVE = ("zeta_r", "zeta_b", "zeta_rt", "zeta_rb", "mu_cb", "friction_decay")
 

@@ -29,43 +29,28 @@ ADVISORY_TOPIC = "advisory"
 RECOMMENDED_SURFACE_TORQUE_TOPIC = "advisor/recommended_surface_torque"
 RECOMMENDED_WOB_TOPIC = "advisor/recommended_wob"
 
-COMMAND_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=100,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+def _reliable(depth: int, durability: DurabilityPolicy = DurabilityPolicy.VOLATILE) -> QoSProfile:
+    """A reliable keep-last profile of ``depth``."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=durability,
+    )
+
+
+COMMAND_QOS = _reliable(100)
 """Commands: reliable, so that no setpoint is lost; deep enough for bursts."""
 
-STATE_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=100,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+STATE_QOS = _reliable(100)
 """State streams (joint_states, bit_torque): reliable with depth 100 (up to kHz rates).
 A reliable publisher also serves best-effort (sensor-data) subscribers."""
 
-LATCHED_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
+LATCHED_QOS = _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)
 """Latched state (regime): a late joiner receives the current value."""
 
-DIAGNOSTICS_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=10,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+DIAGNOSTICS_QOS = _reliable(10)
 """/diagnostics as diagnostic_updater publishes it."""
 
-CLOCK_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=10,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+CLOCK_QOS = _reliable(10)
 """/clock: reliable, which also serves the best-effort subscription of rclpy's TimeSource."""

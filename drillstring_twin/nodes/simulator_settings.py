@@ -30,6 +30,7 @@ from drillstring_twin.model import (
     stable_rotation,
     sticking_state,
 )
+from drillstring_twin.model.parameters import command_refusal
 
 ParameterValue = bool | int | float | str
 
@@ -337,15 +338,7 @@ class SimulatorSettings:
             low, high, unit = self.min_wob_n, self.max_wob_n, "N"
         else:
             raise ValueError(f"unknown command kind {kind!r}")
-        if not math.isfinite(value):
-            return f"{kind} command {value} is not finite"
-        if kind == "wob" and value < 0.0:
-            return f"wob command {value:g} N is negative"
-        if value < low:
-            return f"{kind} command {value:g} {unit} is below the limit {low:g} {unit}"
-        if value > high:
-            return f"{kind} command {value:g} {unit} is above the limit {high:g} {unit}"
-        return None
+        return command_refusal(kind, value, unit, low, high, non_negative=kind == "wob")
 
     def initial_hybrid_state(self, system: DrillString) -> HybridState:
         """The configured initial state for ``system`` at the initial commands (time 0)."""
