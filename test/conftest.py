@@ -15,12 +15,15 @@ subprocesses started by the test (nodes, the command line) join the same domain.
 
 from __future__ import annotations
 
+import fcntl
 import itertools
 import os
 import shutil
 import subprocess
 import sys
+import tempfile
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -35,16 +38,41 @@ _DOMAIN_IDS = tuple(d for d in range(1, 102) if d != 42)
 _module_counter = itertools.count()
 
 
-def _next_domain_id() -> int:
-    """A domain id distinct for each call in this process, spread by process id."""
-    return _DOMAIN_IDS[(os.getpid() * 7 + next(_module_counter)) % len(_DOMAIN_IDS)]
+@contextmanager
+def _claimed_domain_id() -> Iterator[int]:
+    """A domain id that no other test process on this machine holds while the block runs.
+
+    Each id has a lock file in the temporary directory; the first id whose lock can be
+    taken without waiting is ours until the block ends (the lock dies with the process,
+    so a killed run leaves nothing behind). The search starts at an offset spread by
+    process id, so concurrent processes rarely try the same ids first.
+    """
+    start = os.getpid() * 7 + next(_module_counter)
+    lock_dir = Path(tempfile.gettempdir())
+    for k in range(len(_DOMAIN_IDS)):
+        domain_id = _DOMAIN_IDS[(start + k) % len(_DOMAIN_IDS)]
+        handle = open(lock_dir / f"drillstring_twin-ros-domain-{domain_id}.lock", "a")  # noqa: SIM115
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        try:
+            yield domain_id
+        finally:
+            handle.close()  # releases the lock
+        return
+    raise RuntimeError(f"all {len(_DOMAIN_IDS)} test ROS domain ids are held by other processes")
 
 
 @pytest.fixture(scope="module")
 def ros_domain_id() -> Iterator[int]:
-    """A ROS_DOMAIN_ID of this test module's own, also set in os.environ while it runs."""
-    domain_id = _next_domain_id()
-    with pytest.MonkeyPatch.context() as patch:
+    """A ROS_DOMAIN_ID of this test module's own, also set in os.environ while it runs.
+
+    No other test process on this machine uses the same id at the same time (see
+    :func:`_claimed_domain_id`), so suites may run side by side.
+    """
+    with _claimed_domain_id() as domain_id, pytest.MonkeyPatch.context() as patch:
         patch.setenv("ROS_DOMAIN_ID", str(domain_id))
         patch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         yield domain_id

@@ -70,9 +70,10 @@ from .interface import (
     SURFACE_TORQUE_TOPIC,
     WOB_TOPIC,
 )
+from .parameter_spec import ParameterSpec, ParameterValue
 from .resources import config_file
 from .runtime import spin_until_shutdown
-from .simulator_settings import PARAMETER_SPECS, ParameterSpec, ParameterValue
+from .simulator_settings import PARAMETER_SPECS
 
 HEARTBEAT_PERIOD_S = 1.0
 """Wall-clock period of the advisory heartbeat."""

@@ -25,6 +25,10 @@ SIMULATOR_NODE_NAME = "drillstring_simulator"
 SCENARIO_NODE_NAME = "drillstring_scenario"
 ADVISOR_NODE_NAME = "multistability_advisor"
 
+MODEL_STATUS_NAME = "model parameters"
+"""The simulator's /diagnostics status ``<node name>: model parameters`` holds every model
+and SI-scale parameter in force (key: parameter name, value: Python ``repr``)."""
+
 ADVISORY_TOPIC = "advisory"
 RECOMMENDED_SURFACE_TORQUE_TOPIC = "advisor/recommended_surface_torque"
 RECOMMENDED_WOB_TOPIC = "advisor/recommended_wob"

@@ -22,7 +22,7 @@ import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -32,13 +32,6 @@ from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from numpy.typing import NDArray
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    ParameterType,
-    SetParametersResult,
-)
 from rclpy.exceptions import (
     InvalidParameterTypeException,
     InvalidParameterValueException,
@@ -74,20 +67,17 @@ from .interface import (
     DIAGNOSTICS_TOPIC,
     JOINT_STATES_TOPIC,
     LATCHED_QOS,
+    MODEL_STATUS_NAME,
     REGIME_TOPIC,
     SIMULATOR_NODE_NAME,
     STATE_QOS,
     SURFACE_TORQUE_TOPIC,
     WOB_TOPIC,
 )
+from .parameter_spec import ParameterValue
+from .parameters import ParameterGate
 from .runtime import spin_until_shutdown
-from .simulator_settings import (
-    PARAMETER_SPECS,
-    Apply,
-    ParameterSpec,
-    ParameterValue,
-    SimulatorSettings,
-)
+from .simulator_settings import PARAMETER_SPECS, SimulatorSettings
 
 FloatArray = NDArray[np.float64]
 
@@ -160,32 +150,13 @@ class _Counters:
     last_pipe_change: str = ""
 
 
-def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
-    """The ROS descriptor of a parameter spec (type, range, read-only, documentation)."""
-    types = {
-        bool: ParameterType.PARAMETER_BOOL,
-        int: ParameterType.PARAMETER_INTEGER,
-        float: ParameterType.PARAMETER_DOUBLE,
-        str: ParameterType.PARAMETER_STRING,
-    }
-    descriptor = ParameterDescriptor(
-        name=spec.name,
-        type=types[type(spec.default)],
-        description=f"{spec.description} [{spec.unit}]; a change applies: {spec.apply.value}",
-        read_only=spec.apply is Apply.START_UP,
-    )
-    if spec.choices:
-        descriptor.additional_constraints = "one of: " + ", ".join(spec.choices)
-    if spec.low is not None and spec.high is not None:
-        if isinstance(spec.default, int) and not isinstance(spec.default, bool):
-            descriptor.integer_range = [
-                IntegerRange(from_value=int(spec.low), to_value=int(spec.high), step=1)
-            ]
-        else:
-            descriptor.floating_point_range = [
-                FloatingPointRange(from_value=spec.low, to_value=spec.high, step=0.0)
-            ]
-    return descriptor
+def _settings_refusal(values: Mapping[str, ParameterValue]) -> str | None:
+    """Why a full set of simulator parameter values is inconsistent, or None."""
+    try:
+        SimulatorSettings.from_values(values)
+    except ParameterError as error:
+        return str(error)
+    return None
 
 
 def _text(value: object) -> str:
@@ -213,12 +184,11 @@ class SimulatorNode(Node):
         super().__init__(SIMULATOR_NODE_NAME, **kwargs)
         self._logger = self.get_logger()  # type: ignore[no-untyped-call]
         self._lock = threading.RLock()
-        for spec in PARAMETER_SPECS.values():
-            self.declare_parameter(spec.name, spec.default, _descriptor(spec))
-        self._values: dict[str, ParameterValue] = {
-            name: self.get_parameter(name).value for name in PARAMETER_SPECS
-        }
-        settings = SimulatorSettings.from_values(self._values)  # raises ParameterError
+        self._parameter_gate = ParameterGate(
+            self, PARAMETER_SPECS, _settings_refusal, self._accept_parameters,
+            self._refuse_parameter,
+        )
+        settings = SimulatorSettings.from_values(self._parameter_gate.values)  # ParameterError
         self._settings = settings
         self._accepted = settings
         self._system = DrillString(settings.model)
@@ -268,9 +238,6 @@ class SimulatorNode(Node):
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_service(SetBool, "~/pause", self._on_pause)
         self.create_timer(HEARTBEAT_PERIOD_S, self._heartbeat)
-        self.add_pre_set_parameters_callback(self._audit_parameters)
-        self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._accept_parameters)
         self._logger.info(
             f"{settings.model.n_pipes} pipe(s), initial state '{settings.initial_state.value}', "
             f"{self._surface_torque_nm:g} N m, {self._wob_n:g} N, "
@@ -533,46 +500,16 @@ class SimulatorNode(Node):
             self._counters.last_rejection = reason
         self._logger.warning(f"parameter change refused: {reason}")
 
-    def _audit_parameters(self, parameters: list[Parameter]) -> list[Parameter]:
-        """Log and count what the descriptors (type, range, read-only) will refuse."""
-        for parameter in parameters:
-            spec = PARAMETER_SPECS.get(parameter.name)
-            if spec is None:
-                continue
-            if spec.apply is Apply.START_UP:
-                self._refuse_parameter(f"{spec.name} is read-only: it applies at start-up only")
-                continue
-            reason = spec.descriptor_refusal(parameter.value)
-            if reason is not None:
-                self._refuse_parameter(reason)
-        return parameters
-
-    def _candidate(self, parameters: list[Parameter]) -> dict[str, Any]:
-        values: dict[str, Any] = dict(self._values)
-        values.update({p.name: p.value for p in parameters if p.name in PARAMETER_SPECS})
-        return values
-
-    def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        """Refuse (with the reason) a set of changes that leaves the settings inconsistent."""
-        with self._lock:
-            candidate = self._candidate(parameters)
-        try:
-            SimulatorSettings.from_values(candidate)
-        except ParameterError as error:
-            self._refuse_parameter(str(error))
-            return SetParametersResult(successful=False, reason=str(error))
-        return SetParametersResult(successful=True)
-
-    def _accept_parameters(self, parameters: list[Parameter]) -> None:
+    def _accept_parameters(
+        self, values: Mapping[str, ParameterValue], changed: list[Parameter]
+    ) -> None:
         """Queue accepted changes for the next step."""
         with self._lock:
-            self._values = self._candidate(parameters)
-            self._accepted = SimulatorSettings.from_values(self._values)
-        changed = ", ".join(
-            f"{p.name} = {p.value!r}" for p in parameters if p.name in PARAMETER_SPECS
-        )
+            self._accepted = SimulatorSettings.from_values(values)
         if changed:
-            self._logger.info(f"parameters accepted: {changed}")
+            self._logger.info(
+                "parameters accepted: " + ", ".join(f"{p.name} = {p.value!r}" for p in changed)
+            )
         self._wake.set()
 
     def _apply_pending_settings(self) -> None:
@@ -718,7 +655,14 @@ class SimulatorNode(Node):
         self._last_rejections = rejected
         if counters.zeno_errors:
             timing_status.level = DiagnosticStatus.ERROR
-        message = DiagnosticArray(status=[regime_status, timing_status, input_status])
+        model_status = DiagnosticStatus(
+            level=DiagnosticStatus.OK, name=f"{prefix}: {MODEL_STATUS_NAME}",
+            message="model and SI-scale parameters in force", hardware_id="drillstring",
+            values=[KeyValue(key=k, value=repr(v)) for k, v in settings.model_values().items()],
+        )
+        message = DiagnosticArray(
+            status=[regime_status, timing_status, input_status, model_status]
+        )
         message.header.stamp = stamp
         return message
 

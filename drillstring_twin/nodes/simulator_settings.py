@@ -9,7 +9,6 @@ of values against it (plus the model's own checks, :class:`ModelParameters` and
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from enum import StrEnum
@@ -32,15 +31,7 @@ from drillstring_twin.model import (
 )
 from drillstring_twin.model.parameters import command_refusal
 
-ParameterValue = bool | int | float | str
-
-
-class Apply(StrEnum):
-    """When an accepted parameter change takes effect."""
-
-    NEXT_STEP = "next step"
-    NEXT_RESET = "next reset"
-    START_UP = "start-up only (read-only)"
+from .parameter_spec import Apply, ParameterSpec, ParameterValue
 
 
 class InitialState(StrEnum):
@@ -49,44 +40,6 @@ class InitialState(StrEnum):
     REST = "rest"
     ROTATING = "rotating"
     STICKING = "sticking"
-
-
-@dataclass(frozen=True)
-class ParameterSpec:
-    """A node parameter: default, unit, inclusive range (numbers) or choices (strings)."""
-
-    name: str
-    default: ParameterValue
-    unit: str
-    description: str
-    low: float | None = None
-    high: float | None = None
-    choices: tuple[str, ...] = ()
-    apply: Apply = Apply.NEXT_STEP
-
-    def refusal(self, value: Any) -> str | None:
-        """Why ``value`` is not acceptable for this parameter (type, range, choice), or None."""
-        reason = self.descriptor_refusal(value)
-        if reason is None and self.choices and value not in self.choices:
-            reason = f"{self.name} must be one of {', '.join(self.choices)}; got {value!r}"
-        return reason
-
-    def descriptor_refusal(self, value: Any) -> str | None:
-        """What the ROS descriptor refuses (type, finite, range), or None."""
-        expected = type(self.default)
-        if type(value) is not expected:  # bool is not int, int is not float (ROS typing)
-            return (
-                f"{self.name} must be of type {expected.__name__}, "
-                f"got {type(value).__name__} {value!r}"
-            )
-        if isinstance(value, float) and not math.isfinite(value):
-            return f"{self.name} must be finite, got {value}"
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            if self.low is not None and value < self.low:
-                return f"{self.name} must be >= {self.low:g}, got {value:g}"
-            if self.high is not None and value > self.high:
-                return f"{self.name} must be <= {self.high:g}, got {value:g}"
-        return None
 
 
 # Default commands: the operating point of Fig. 3 (ups = 129.42, eps = 174.72) in SI units
@@ -323,6 +276,18 @@ class SimulatorSettings:
     def regime_stride(self) -> int:
         """Classify the window every this many samples."""
         return max(1, round(self.publish_rate_hz / self.regime_update_hz))
+
+    def model_values(self) -> dict[str, int | float]:
+        """Every model and SI-scale parameter in force, by its parameter name.
+
+        The simulator publishes these in ``/diagnostics`` (status ``model parameters``,
+        values as ``repr``) so that a consumer such as the advisor can check that it
+        analyses the model the twin runs.
+        """
+        values: dict[str, int | float] = {}
+        for group in (self.model, self.scale):
+            values.update({f.name: getattr(group, f.name) for f in fields(group)})
+        return values
 
     def operating_point(self, surface_torque_nm: float, wob_n: float) -> OperatingPoint:
         """Nondimensional commands from SI ones."""
