@@ -249,6 +249,47 @@ def test_state_layout_helpers(string1: DrillString) -> None:
         string1.make_state(np.array([0.0, math.nan, 0.0]), np.zeros(4))
 
 
+@pytest.mark.parametrize("n_pipes", [1, 4])
+def test_state_layout_partitions_the_state(n_pipes: int) -> None:
+    system = drill_string(n_pipes)
+    layout = system.layout
+    n = system.n_disks
+    parts = [
+        np.arange(layout.size)[layout.twist_slice], np.arange(layout.size)[layout.speed_slice],
+        [layout.bit_angle], np.arange(layout.size)[layout.work_slice],
+    ]
+    assert [len(part) for part in parts] == [n - 1, n, 1, 3]
+    np.testing.assert_array_equal(np.concatenate(parts), np.arange(layout.size))
+    assert layout.reduced_size == 2 * n - 1 == layout.speed_slice.stop
+    assert layout.bit_speed == layout.speed_slice.stop - 1
+    x = np.arange(1.0, layout.reduced_size + 1)
+    z = layout.stick_part(x)
+    assert z.size == layout.stick_size and x[layout.bit_speed] not in z
+    np.testing.assert_array_equal(z, x[layout.stick_indices])
+    back = layout.with_bit_speed(z)
+    assert back[layout.bit_speed] == 0.0
+    np.testing.assert_array_equal(layout.stick_part(back), z)
+    y = layout.kernel_state(x)
+    np.testing.assert_array_equal(system.reduced(y), x)
+    assert not np.any(y[layout.reduced_size :])
+
+
+def test_reaction_gradient_is_the_gradient_of_the_reaction_torque() -> None:
+    rng = np.random.default_rng(3)
+    for n_pipes in (1, 3):
+        system = drill_string(n_pipes)
+        gradient = system.reaction_gradient()
+        for _ in range(5):
+            y = system.layout.kernel_state(rng.uniform(-4, 4, system.layout.reduced_size))
+            assert float(gradient @ system.reduced(y)) == pytest.approx(
+                system.reaction_torque(y), rel=1e-13, abs=1e-12
+            )
+            y[system.layout.bit_speed] = 0.0  # the stick form of eq. (8)
+            assert float(gradient @ system.reduced(y)) == pytest.approx(
+                reaction(n_pipes, y), rel=1e-13, abs=1e-12
+            )
+
+
 # --- event times -----------------------------------------------------------------------
 def _stick_initial_states(system: DrillString) -> list[tuple[str, FloatArray, OperatingPoint]]:
     n = system.n_disks

@@ -159,10 +159,11 @@ def slice_states(
     system: DrillString, point: OperatingPoint, speeds: FloatArray, twist_scales: FloatArray
 ) -> tuple[FloatArray, IntArray]:
     """States at slice coordinates ``(w0, s)`` (module docstring) and their modes."""
-    n = system.n_disks
-    states = np.zeros((speeds.size, system.state_size))
-    states[:, : n - 1] = twist_scales[:, None] * (point.ups / system.chain.link_stiffness)
-    states[:, n - 1 : 2 * n - 1] = speeds[:, None]
+    layout = system.layout
+    states = np.zeros((speeds.size, layout.size))
+    sticking_twists = point.ups / system.chain.link_stiffness
+    states[:, layout.twist_slice] = twist_scales[:, None] * sticking_twists
+    states[:, layout.speed_slice] = speeds[:, None]
     modes = np.where(speeds > 0.0, int(Mode.SLIP_FORWARD), int(Mode.STICK)).astype(np.int64)
     return states, modes
 

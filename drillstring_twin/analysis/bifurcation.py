@@ -218,7 +218,7 @@ def _orbits(
         _record(diagram, "torsional", torsional)
         grazing = grazing_point(torsional)
         if grazing is not None:
-            seed = grazing_seed(grazing, problem.m)
+            seed = grazing_seed(grazing, problem.layout)
     if diagram.interrupted:
         return
     seeds: list[Seed] = []

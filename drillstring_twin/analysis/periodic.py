@@ -52,6 +52,7 @@ from ..model import (
 )
 from ..model import variational as var
 from ..model.kernel import friction_magnitude
+from ..model.layout import StateLayout
 from ..model.parameters import check_positive
 from .continuation import (
     BifurcationPoint,
@@ -128,35 +129,31 @@ def slip_segment(
     if not math.isfinite(duration) or duration <= 0.0 or duration > 1e4:
         raise ValueError(f"slip duration {duration} is not a positive finite time")
     m = x0.size
-    y = np.zeros(system.state_size)
-    y[:m] = x0
+    y = system.layout.kernel_state(x0)
     tangents = np.zeros((m + 1, m))
     tangents[:m, :m] = np.eye(m)
     n_steps = max(1, math.ceil(duration / max_step))
-    c = system.chain
     minimum, _ = var.slip_flow(
-        y, duration, n_steps, param, point.ups, point.eps, system.inv_inertia, c.link_damping,
-        c.link_stiffness, c.ground_damping, system.friction, tangents,
+        y, duration, n_steps, param, point.ups, point.eps, system.kernel, tangents
     )
     if not np.all(np.isfinite(y)):
         raise ArithmeticError("the slip segment diverged")
     return SlipSegment(
-        y[:m].copy(), tangents[:m].T.copy(), tangents[m].copy(), float(y[m]), float(minimum)
+        system.reduced(y).copy(), tangents[:m].T.copy(), tangents[m].copy(),
+        float(system.bit_angle(y)), float(minimum),
     )
 
 
 def _slip_field(system: DrillString, x: FloatArray, point: OperatingPoint) -> FloatArray:
     """Reduced forward-slip vector field of eq. (5)."""
-    y = np.zeros(system.state_size)
-    y[: x.size] = x
-    return system.vector_field(y, Mode.SLIP_FORWARD, point)[: x.size]
+    y = system.layout.kernel_state(x)
+    return system.reduced(system.vector_field(y, Mode.SLIP_FORWARD, point))
 
 
 def _stick_field(system: DrillString, x: FloatArray, point: OperatingPoint) -> FloatArray:
     """Reduced stick vector field of eq. (7) (the bit speed stays 0)."""
-    y = np.zeros(system.state_size)
-    y[: x.size] = x
-    return system.vector_field(y, Mode.STICK, point)[: x.size]
+    y = system.layout.kernel_state(x)
+    return system.reduced(system.vector_field(y, Mode.STICK, point))
 
 
 class StickFlow:
@@ -170,14 +167,11 @@ class StickFlow:
         self.modes = modes
         self.inverse_modes = np.linalg.inv(modes)
         self._modal = bool(np.linalg.cond(modes) < 1e6)
-        n = system.n_disks
-        c = system.chain
-        # tau_r = zeta_b w_r + beta_b (theta_r - theta_b) in stick (eq. (8))
-        self.reaction_row = np.zeros(2 * n - 2)
-        self.reaction_row[n - 2] = c.link_stiffness[-1]
-        self.reaction_row[2 * n - 3] = c.link_damping[-1]
-        self.unit_equilibrium = np.zeros(2 * n - 2)
-        self.unit_equilibrium[: n - 1] = 1.0 / c.link_stiffness
+        layout = system.layout
+        # tau_r = zeta_b w_r + beta_b (theta_r - theta_b) in stick (eq. (8)): w_b = 0
+        self.reaction_row = layout.stick_part(system.reaction_gradient())
+        self.unit_equilibrium = np.zeros(layout.stick_size)
+        self.unit_equilibrium[layout.twist_slice] = 1.0 / system.chain.link_stiffness
         self._reaction_modes = self.reaction_row @ modes
 
     def equilibrium(self, ups: float) -> FloatArray:
@@ -321,9 +315,7 @@ class PeriodicOrbit:
 
     def hybrid_state(self, system: DrillString) -> HybridState:
         """The section point as a kernel state (zero bit angle and work integrals)."""
-        y = np.zeros(system.state_size)
-        y[: self.section_state.size] = self.section_state
-        return HybridState(y, self.segments[0].mode)
+        return HybridState(system.layout.kernel_state(self.section_state), self.segments[0].mode)
 
 
 # -- shooting problems ----------------------------------------------------------------------
@@ -357,14 +349,10 @@ class StickSlipProblem:
         self.path = path
         self.options = options or OrbitOptions()
         self.stick = StickFlow(system)
-        n = system.n_disks
-        self.m = 2 * n - 1
-        c = system.chain
-        # gradient of tau_r (eq. (4)) in the reduced state
-        self.reaction_gradient = np.zeros(self.m)
-        self.reaction_gradient[n - 2] = c.link_stiffness[-1]
-        self.reaction_gradient[2 * n - 3] = c.link_damping[-1]
-        self.reaction_gradient[2 * n - 2] = -(c.link_damping[-1] + c.ground_damping[-1])
+        self.layout = system.layout
+        self.m = self.layout.reduced_size
+        self.k = self.layout.stick_size  # u[k] is the slip time T1, u[k + 1] the stick time T2
+        self.reaction_gradient = system.reaction_gradient()  # of tau_r (eq. (4))
         self._last: _StickSlipEvaluation | None = None
 
     @property
@@ -374,7 +362,7 @@ class StickSlipProblem:
 
     def section_state(self, u: FloatArray) -> FloatArray:
         """Reduced state at break-away: ``z`` with a zero bit speed."""
-        return np.append(u[: self.m - 1], 0.0)
+        return self.layout.with_bit_speed(u[: self.k])
 
     def _evaluate(self, u: FloatArray, p: float) -> _StickSlipEvaluation:
         last = self._last
@@ -383,10 +371,11 @@ class StickSlipProblem:
         point = self.path.point(p)
         x0 = self.section_state(u)
         slip = slip_segment(
-            self.system, x0, float(u[self.m - 1]), point, self.path.param_code,
-            self.options.max_step,
+            self.system, x0, float(u[self.k]), point, self.path.param_code, self.options.max_step
         )
-        stick_end, propagator = self.stick.flow(slip.end[:-1], float(u[self.m]), point.ups)
+        stick_end, propagator = self.stick.flow(
+            self.layout.stick_part(slip.end), float(u[self.k + 1]), point.ups
+        )
         evaluation = _StickSlipEvaluation(u.copy(), p, x0, slip, stick_end, propagator)
         self._last = evaluation
         return evaluation
@@ -395,51 +384,56 @@ class StickSlipProblem:
         """Residual ``[w_b(T1), z(T1 + T2) - z, tau_r(z) - mu_sb eps]`` and its Jacobian."""
         e = self._evaluate(u, p)
         point = self.path.point(p)
-        m = self.m
+        layout, k = self.layout, self.k
+        bit, keep = layout.bit_speed, layout.stick_indices
         mu_s = self.system.params.mu_sb
         slip_end_field = _slip_field(self.system, e.slip.end, point)
-        stick_end_field = _stick_field(self.system, np.append(e.stick_end, 0.0), point)[:-1]
+        stick_end_field = layout.stick_part(
+            _stick_field(self.system, layout.with_bit_speed(e.stick_end), point)
+        )
         residual = np.concatenate(
             [
-                [e.slip.end[-1]],
-                e.stick_end - u[: m - 1],
+                [e.slip.end[bit]],
+                e.stick_end - u[:k],
                 [float(self.reaction_gradient @ e.x0) - mu_s * point.eps],
             ]
         )
-        jac = np.zeros((m + 1, m + 1))
-        phi = e.slip.sensitivity[:, : m - 1]  # the bit speed at break-away is fixed at 0
-        jac[0, : m - 1] = phi[-1]
-        jac[0, m - 1] = slip_end_field[-1]
-        jac[1:m, : m - 1] = e.stick_propagator @ phi[:-1] - np.eye(m - 1)
-        jac[1:m, m - 1] = e.stick_propagator @ slip_end_field[:-1]
-        jac[1:m, m] = stick_end_field
-        jac[m, : m - 1] = self.reaction_gradient[:-1]
-        dparam = np.zeros(m + 1)
-        dparam[0] = e.slip.param_sensitivity[-1]
-        dparam[1:m] = e.stick_propagator @ e.slip.param_sensitivity[:-1]
+        # rows: bit stop, stick return (k rows), section; columns: z (k), T1, T2
+        jac = np.zeros((k + 2, k + 2))
+        phi = e.slip.sensitivity[:, keep]  # the bit speed at break-away is fixed at 0
+        jac[0, :k] = phi[bit]
+        jac[0, k] = slip_end_field[bit]
+        jac[1 : k + 1, :k] = e.stick_propagator @ phi[keep] - np.eye(k)
+        jac[1 : k + 1, k] = e.stick_propagator @ slip_end_field[keep]
+        jac[1 : k + 1, k + 1] = stick_end_field
+        jac[k + 1, :k] = self.reaction_gradient[keep]
+        dparam = np.zeros(k + 2)
+        dparam[0] = e.slip.param_sensitivity[bit]
+        dparam[1 : k + 1] = e.stick_propagator @ e.slip.param_sensitivity[keep]
         if self.path.vary == "ups":
             rest = self.stick.unit_equilibrium
-            dparam[1:m] += rest - e.stick_propagator @ rest
+            dparam[1 : k + 1] += rest - e.stick_propagator @ rest
         else:
-            dparam[m] = -mu_s
+            dparam[k + 1] = -mu_s
         return Linearisation(residual, jac, dparam)
 
     def monodromy(self, u: FloatArray, p: float) -> FloatArray:
         """Monodromy at the break-away point: ``S_ba Phi_stick S_stop Phi_slip``."""
         e = self._evaluate(u, p)
         point = self.path.point(p)
-        m = self.m
+        m, b = self.m, self.layout.bit_speed
+        keep = self.layout.stick_indices
         bit = np.zeros(m)
-        bit[-1] = 1.0
+        bit[b] = 1.0
         reset = np.eye(m)
-        reset[-1, -1] = 0.0  # w_b := 0 when the bit sticks
+        reset[b, b] = 0.0  # w_b := 0 when the bit sticks
         stop_state = reset @ e.slip.end  # on the switching surface w_b = 0
         stop = _saltation(
             _slip_field(self.system, stop_state, point),
             _stick_field(self.system, stop_state, point), bit, reset,
         )
         stick = np.eye(m)
-        stick[:-1, :-1] = e.stick_propagator
+        stick[np.ix_(keep, keep)] = e.stick_propagator
         breakaway = _saltation(
             _stick_field(self.system, e.x0, point), _slip_field(self.system, e.x0, point),
             -self.reaction_gradient, np.eye(m),
@@ -454,12 +448,13 @@ class StickSlipProblem:
         multipliers = _section_multipliers(
             monodromy, _slip_field(self.system, e.x0, point), -self.reaction_gradient, 2
         )
-        t_slip, t_stick = float(u[self.m - 1]), float(u[self.m])
+        t_slip, t_stick = float(u[self.k]), float(u[self.k + 1])
         break_away = self.system.params.mu_sb * point.eps
+        stop_state = self.layout.stick_part(e.slip.end)
         highest, lowest = self.stick.reaction_extremes(
-            e.slip.end[:-1], t_stick, point.ups, self.options.stick_samples
+            stop_state, t_stick, point.ups, self.options.stick_samples
         )
-        stop_reaction = float(self.reaction_gradient @ np.append(e.slip.end[:-1], 0.0))
+        stop_reaction = float(self.reaction_gradient @ self.layout.with_bit_speed(stop_state))
         monitors = {
             "measure": e.slip.angle / (t_slip + t_stick),
             "period": t_slip + t_stick,
@@ -487,12 +482,10 @@ class StickSlipProblem:
         e = self._evaluate(u, p)
         point = self.path.point(p)
         analysis = self.analyse(u, p, self.linearise(u, p))
+        stuck = self.layout.with_bit_speed(self.layout.stick_part(e.slip.end))
         segments = (
-            OrbitSegment(Mode.SLIP_FORWARD, float(u[self.m - 1]), e.x0.copy(), EventKind.STOP),
-            OrbitSegment(
-                Mode.STICK, float(u[self.m]), np.append(e.slip.end[:-1], 0.0),
-                EventKind.BREAKAWAY_FORWARD,
-            ),
+            OrbitSegment(Mode.SLIP_FORWARD, float(u[self.k]), e.x0.copy(), EventKind.STOP),
+            OrbitSegment(Mode.STICK, float(u[self.k + 1]), stuck, EventKind.BREAKAWAY_FORWARD),
         )
         return PeriodicOrbit(
             "stick_slip", point, segments, self.monodromy(u, p), analysis.spectrum,
@@ -522,7 +515,8 @@ class TorsionalProblem:
         self.system = system
         self.path = path
         self.options = options or OrbitOptions()
-        self.m = 2 * system.n_disks - 1
+        self.layout = system.layout
+        self.m = self.layout.reduced_size  # u[m] is the period
         self._last: _TorsionalEvaluation | None = None
 
     @property
@@ -544,8 +538,8 @@ class TorsionalProblem:
 
     def _phase_row(self, x0: FloatArray, point: OperatingPoint) -> FloatArray:
         """Gradient of the bit acceleration ``w_b'`` (the section function)."""
-        q = self.system.friction_slope(float(x0[-1]), point.eps)
-        return np.asarray(self.system.slip_matrix(q)[-1])
+        q = self.system.friction_slope(float(x0[self.layout.bit_speed]), point.eps)
+        return np.asarray(self.system.slip_matrix(q)[self.layout.bit_speed])
 
     def linearise(self, u: FloatArray, p: float) -> Linearisation:
         """Residual ``[x(T) - x0, w_b'(x0)]`` and its Jacobian."""
@@ -554,7 +548,7 @@ class TorsionalProblem:
         m = self.m
         x0 = u[:m]
         start_field = _slip_field(self.system, x0, point)
-        residual = np.append(e.slip.end - x0, start_field[-1])
+        residual = np.append(e.slip.end - x0, start_field[self.layout.bit_speed])
         jac = np.zeros((m + 1, m + 1))
         jac[:m, :m] = e.slip.sensitivity - np.eye(m)
         jac[:m, m] = _slip_field(self.system, e.slip.end, point)
@@ -565,7 +559,8 @@ class TorsionalProblem:
             dparam[m] = 0.0  # the table torque does not act on the bit directly
         else:
             # d(eq. (4) friction)/d(eps): the friction coefficient at the bit speed
-            weight = friction_magnitude(float(x0[-1]), 1.0, p_.mu_cb, p_.mu_sb, p_.friction_decay)
+            speed = float(x0[self.layout.bit_speed])
+            weight = friction_magnitude(speed, 1.0, p_.mu_cb, p_.mu_sb, p_.friction_decay)
             dparam[m] = -weight / p_.gamma_b
         return Linearisation(residual, jac, dparam)
 
@@ -583,13 +578,13 @@ class TorsionalProblem:
         monitors = {
             "measure": e.slip.angle / period,
             "period": period,
-            "min_bit_speed": float(x0[-1]),
+            "min_bit_speed": float(x0[self.layout.bit_speed]),
             "max_multiplier": float(np.max(np.abs(multipliers))),
         }
         reasons = []
         if curvature <= 0.0:
             reasons.append("the section point is not a minimum of the bit speed")
-        if e.slip.interior_minimum < float(x0[-1]) - 1e-9:
+        if e.slip.interior_minimum < float(x0[self.layout.bit_speed]) - 1e-9:
             reasons.append("the bit speed has a lower minimum away from the section point")
         return PointAnalysis(multipliers, monitors, not reasons, "; ".join(reasons))
 
@@ -636,35 +631,37 @@ def hopf_seed(
     index = int(np.argmax(np.where(eigenvalues.imag > 1e-9, eigenvalues.real, -np.inf)))
     omega = float(eigenvalues[index].imag)
     v = vectors[:, index]
+    bit = system.layout.bit_speed
     # phase at the minimum of the bit speed: Re(v_b c) = -|v_b|
-    direction = np.real(v * (-np.conj(v[-1]) / abs(v[-1]))) / abs(v[-1])
+    direction = np.real(v * (-np.conj(v[bit]) / abs(v[bit]))) / abs(v[bit])
     m = direction.size
-    center = rotating_state(system, h.speed, h.point.ups).y[:m]
+    center = system.reduced(rotating_state(system, h.speed, h.point.ups).y)
     problem = TorsionalProblem(system, path, options)
     radius = amplitude * max(1.0, h.speed)
     z = np.concatenate([center + radius * direction, [2.0 * math.pi / omega, h.value]])
     for _ in range(20):
         lin = problem.linearise(z[: m + 1], float(z[-1]))
-        residual = np.append(lin.residual, z[m - 1] - (h.speed - radius))
+        residual = np.append(lin.residual, z[bit] - (h.speed - radius))
         if np.max(np.abs(residual)) < 1e-10:
             start_direction = np.concatenate([direction, [0.0, 0.0]])
             return Seed(z[: m + 1].copy(), float(z[-1]), start_direction)
         amplitude_row = np.zeros(m + 2)
-        amplitude_row[m - 1] = 1.0
+        amplitude_row[bit] = 1.0
         matrix = np.vstack([np.column_stack([lin.jacobian, lin.param_derivative]), amplitude_row])
         z = z + np.linalg.solve(matrix, -residual)
     raise OrbitError(f"the small torsional orbit near H ({path.vary} = {h.value:.6g}) diverged")
 
 
-def grazing_seed(torsional: BranchPoint, m: int) -> Seed:
+def grazing_seed(torsional: BranchPoint, layout: StateLayout) -> Seed:
     """The stick-slip start at a grazing torsional orbit: its section point is on the
     break-away section, ``T1`` = its period, ``T2 = 0``; direction: growing stick time."""
+    m, k = layout.reduced_size, layout.stick_size
     x0 = torsional.state[:m]
     period = float(torsional.state[m])
-    u = np.concatenate([x0[:-1], [period, 0.0]])
-    direction = np.zeros(m + 2)
-    direction[m - 1] = -1.0
-    direction[m] = 1.0
+    u = np.concatenate([layout.stick_part(x0), [period, 0.0]])
+    direction = np.zeros(u.size + 1)  # in (u, p)
+    direction[k] = -1.0
+    direction[k + 1] = 1.0
     return Seed(u, torsional.param, direction)
 
 
@@ -687,16 +684,17 @@ def simulation_seed(
         stepper.advance(0.01, point)
     else:
         return None
-    m = 2 * system.n_disks - 1
+    layout = system.layout
     stick = StickFlow(system)
     wait = stick.break_away_time(
-        stepper.state.y[: m - 1], point.ups, system.params.mu_sb * point.eps
+        layout.stick_part(system.reduced(stepper.state.y)), point.ups,
+        system.params.mu_sb * point.eps,
     )
     if wait is None:
         return None  # permanent sticking
     if wait > 0.0:
         stepper.advance(wait, point)
-    section = stepper.state.y[:m].copy()
+    section = system.reduced(stepper.state.y).copy()
     t_section = stepper.state.time
     events: list[tuple[float, EventKind]] = []
     while len(events) < 2 and stepper.state.time - t_section < 200.0:
@@ -706,8 +704,8 @@ def simulation_seed(
     if [kind for _, kind in events[:2]] != [EventKind.STOP, EventKind.BREAKAWAY_FORWARD]:
         return None
     t_slip, t_end = events[0][0], events[1][0]
-    u = np.concatenate([section[: m - 1], [t_slip, t_end - t_slip]])
-    direction = np.zeros(m + 2)
+    u = np.concatenate([layout.stick_part(section), [t_slip, t_end - t_slip]])
+    direction = np.zeros(u.size + 1)  # in (u, p): along the swept command
     direction[-1] = 1.0
     return Seed(u, value, direction)
 
@@ -803,14 +801,14 @@ def _solve_grazing(
 ) -> BranchPoint | None:
     """Newton on the grazing orbit (a torsional orbit whose minimum bit speed is 0) from a
     nearby guess: unknowns state, period and the swept command."""
-    m = problem.m
+    bit = problem.layout.bit_speed
     z = np.append(state, param)
     for _ in range(max_iter):
         try:
             lin = problem.linearise(z[:-1], float(z[-1]))
         except (ArithmeticError, ValueError):
             return None
-        residual = np.append(lin.residual, z[m - 1])
+        residual = np.append(lin.residual, z[bit])
         if not np.all(np.isfinite(residual)):
             return None
         if float(np.max(np.abs(residual))) <= tol:
@@ -823,7 +821,7 @@ def _solve_grazing(
                 dict(analysis.monitors), math.nan,
             )
         row = np.zeros(z.size)
-        row[m - 1] = 1.0
+        row[bit] = 1.0
         matrix = np.vstack([np.column_stack([lin.jacobian, lin.param_derivative]), row])
         try:
             z = z + np.linalg.solve(matrix, -residual)
@@ -947,7 +945,6 @@ def _cold_limits(
 ) -> _LimitsResult:
     """F2 and GR-SL from scratch: Hopf -> torsional orbits -> grazing -> stick-slip -> F2."""
     grazing = None
-    m = 2 * system.n_disks - 1
     try:
         seed = hopf_seed(system, path, bounds, orbit_options)
         problem = TorsionalProblem(system, path, orbit_options)
@@ -962,7 +959,7 @@ def _cold_limits(
         pass
     if grazing is not None:
         fold = _fold_from_seed(
-            system, path, bounds, grazing_seed(grazing, m), orbit_options, progress
+            system, path, bounds, grazing_seed(grazing, system.layout), orbit_options, progress
         )
         return _LimitsResult(
             StickSlipLimits(None if fold is None else fold.point.param, grazing.param),
@@ -1036,8 +1033,8 @@ def _warm_limits(
     if fold_guess is not None and fold_direction is not None:
         fold = _fold_near(system, path, bounds, fold_guess, fold_direction, orbit_options)
     if fold is None:
-        m = problem.m
-        fold = _fold_from_seed(system, path, bounds, grazing_seed(grazing, m), orbit_options, None)
+        seed = grazing_seed(grazing, system.layout)
+        fold = _fold_from_seed(system, path, bounds, seed, orbit_options, None)
     return _LimitsResult(
         StickSlipLimits(None if fold is None else fold.point.param, grazing.param), grazing, fold
     )

@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from . import kernel
 from .chain import Chain
+from .layout import StateLayout, state_layout
 from .parameters import ModelParameters, check_finite, check_non_negative
 
 FloatArray = NDArray[np.float64]
@@ -70,17 +71,20 @@ class DrillString:
 
     params: ModelParameters
     chain: Chain = field(init=False)
-    inv_inertia: FloatArray = field(init=False, repr=False)
-    friction: FloatArray = field(init=False, repr=False)
+    layout: StateLayout = field(init=False, repr=False)
+    kernel: kernel.KernelSystem = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         chain = Chain.from_parameters(self.params)
-        object.__setattr__(self, "chain", chain)
-        object.__setattr__(self, "inv_inertia", 1.0 / chain.inertia)
+        layout = state_layout(chain.n_disks)
         p = self.params
-        object.__setattr__(
-            self, "friction", np.array([p.mu_cb, p.mu_sb, p.friction_decay], dtype=np.float64)
+        compiled = kernel.KernelSystem(
+            1.0 / chain.inertia, chain.link_damping, chain.link_stiffness, chain.ground_damping,
+            float(p.mu_cb), float(p.mu_sb), float(p.friction_decay),
         )
+        object.__setattr__(self, "chain", chain)
+        object.__setattr__(self, "layout", layout)
+        object.__setattr__(self, "kernel", compiled)
 
     # -- state layout ----------------------------------------------------------------
     @property
@@ -91,23 +95,23 @@ class DrillString:
     @property
     def state_size(self) -> int:
         """Length of the kernel state vector."""
-        return 2 * self.n_disks + 3
+        return self.layout.size
 
     def twists(self, y: FloatArray) -> FloatArray:
         """Link twists ``theta_i - theta_{i+1}`` (view)."""
-        return y[..., : self.n_disks - 1]
+        return y[..., self.layout.twist_slice]
 
     def speeds(self, y: FloatArray) -> FloatArray:
         """Disk angular speeds, table to bit (view)."""
-        return y[..., self.n_disks - 1 : 2 * self.n_disks - 1]
+        return y[..., self.layout.speed_slice]
 
     def bit_speed(self, y: FloatArray) -> FloatArray | float:
         """Angular speed of the bit."""
-        return y[..., 2 * self.n_disks - 2]
+        return y[..., self.layout.bit_speed]
 
     def bit_angle(self, y: FloatArray) -> FloatArray | float:
         """Absolute angle of the bit."""
-        return y[..., 2 * self.n_disks - 1]
+        return y[..., self.layout.bit_angle]
 
     def angles(self, y: FloatArray) -> FloatArray:
         """Absolute disk angles, table to bit: the bit angle plus the twists below each disk."""
@@ -117,8 +121,8 @@ class DrillString:
         return np.concatenate([bit + below, bit], axis=-1)
 
     def reduced(self, y: FloatArray) -> FloatArray:
-        """Twists and speeds only (length ``2N - 1``): the state the dynamics depend on."""
-        return y[..., : 2 * self.n_disks - 1]
+        """The reduced state (twists and speeds): the state the dynamics depend on (view)."""
+        return y[..., self.layout.reduced_slice]
 
     def make_state(
         self, twists: FloatArray, speeds: FloatArray, bit_angle: float = 0.0
@@ -131,10 +135,11 @@ class DrillString:
             raise ValueError(f"expected {n - 1} twists and {n} speeds for {n} disks")
         if not (np.all(np.isfinite(twists)) and np.all(np.isfinite(speeds))):
             raise ValueError("twists and speeds must be finite")
-        y = np.zeros(self.state_size)
-        y[: n - 1] = twists
-        y[n - 1 : 2 * n - 1] = speeds
-        y[2 * n - 1] = bit_angle
+        layout = self.layout
+        y = np.zeros(layout.size)
+        y[layout.twist_slice] = twists
+        y[layout.speed_slice] = speeds
+        y[layout.bit_angle] = bit_angle
         return y
 
     def check_state(self, y: FloatArray, mode: Mode) -> None:
@@ -152,8 +157,7 @@ class DrillString:
 
     def to_paper_state(self, y: FloatArray) -> FloatArray:
         """The state ``x = [w_0, d_0, w_1, d_1, ..., w_r, d_r, w_b]`` of Section 4.1."""
-        n = self.n_disks
-        x = np.empty(2 * n - 1)
+        x = np.empty(self.layout.reduced_size)
         x[0::2] = self.speeds(y)
         x[1::2] = self.twists(y)
         return x
@@ -161,8 +165,11 @@ class DrillString:
     # -- physics of a state ------------------------------------------------------------
     def reaction_torque(self, y: FloatArray) -> float:
         """Reaction torque on the bit ``tau_r`` of eq. (4) and (8)."""
-        c = self.chain
-        return float(kernel.reaction_torque(y, c.link_damping, c.link_stiffness, c.ground_damping))
+        return float(kernel.reaction_torque(y, self.kernel))
+
+    def reaction_gradient(self) -> FloatArray:
+        """Gradient of the reaction torque ``tau_r`` (linear) in the reduced state."""
+        return kernel.reaction_gradient(self.kernel)
 
     def bit_torque(self, y: FloatArray, mode: Mode, eps: float) -> float:
         """Torque on bit: the friction torque in slip (eq. (4)), the reaction in stick (eq. (8))."""
@@ -189,22 +196,17 @@ class DrillString:
 
     def work_integrals(self, y: FloatArray) -> tuple[float, float, float]:
         """(drive work, viscous dissipation, friction work) accumulated since the state's start."""
-        n = self.n_disks
-        return float(y[2 * n]), float(y[2 * n + 1]), float(y[2 * n + 2])
+        drive, viscous, friction = y[self.layout.work_slice]
+        return float(drive), float(viscous), float(friction)
 
     def set_work_integrals(self, y: FloatArray, work: tuple[float, float, float]) -> None:
         """Overwrite the (drive, viscous, friction) work integrals of ``y`` in place."""
-        n = self.n_disks
-        y[2 * n : 2 * n + 3] = work
+        y[self.layout.work_slice] = work
 
     def vector_field(self, y: FloatArray, mode: Mode, point: OperatingPoint) -> FloatArray:
         """``dy/dtau`` of eq. (5) in slip or eq. (7) in stick."""
-        c = self.chain
         out = np.empty_like(y)
-        kernel.vector_field(
-            y, int(mode), point.ups, point.eps, self.inv_inertia, c.link_damping,
-            c.link_stiffness, c.ground_damping, self.friction, out,
-        )
+        kernel.vector_field(y, int(mode), point.ups, point.eps, self.kernel, out)
         return out
 
     # -- linearisations ----------------------------------------------------------------
@@ -215,21 +217,22 @@ class DrillString:
         it enters as negative damping on the bit. The matrix depends on nothing else.
         """
         c = self.chain
-        n = self.n_disks
+        twists, speeds = self.layout.twist_slice, self.layout.speed_slice
         d = c.difference_matrix()
-        inv_j = np.diag(self.inv_inertia)
+        inv_j = np.diag(self.kernel.inv_inertia)
         damping = c.damping_matrix().copy()
-        damping[-1, -1] -= friction_slope
-        a = np.zeros((2 * n - 1, 2 * n - 1))
-        a[: n - 1, n - 1 :] = d
-        a[n - 1 :, : n - 1] = -inv_j @ d.T @ np.diag(c.link_stiffness)
-        a[n - 1 :, n - 1 :] = -inv_j @ damping
+        damping[-1, -1] -= friction_slope  # the bit's own damping
+        a = np.zeros((self.layout.reduced_size, self.layout.reduced_size))
+        a[twists, speeds] = d
+        a[speeds, twists] = -inv_j @ d.T @ np.diag(c.link_stiffness)
+        a[speeds, speeds] = -inv_j @ damping
         return a
 
     def stick_matrix(self) -> FloatArray:
-        """Matrix of the linear stick flow (eq. (7)) in (twists, speeds without the bit)."""
-        n = self.n_disks
-        return self.slip_matrix(0.0)[: 2 * n - 2, : 2 * n - 2]
+        """Matrix of the linear stick flow (eq. (7)) in the stick state (twists, speeds
+        without the bit's)."""
+        keep = self.layout.stick_indices
+        return self.slip_matrix(0.0)[np.ix_(keep, keep)]
 
     def friction_slope(self, speed: float, eps: float) -> float:
         """``q = -dT_b/dw = eps (mu_sb - mu_cb) a exp(-a |w|)`` for slip at ``speed``."""

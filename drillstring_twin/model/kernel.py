@@ -1,13 +1,8 @@
 """Integration kernel of the hybrid stick/slip system, eq. (5)-(8), compiled by numba.
 
-State vector ``y`` for ``N`` disks (length ``2 N + 3``)::
-
-    y[0 : N-1]     twists   d_i = theta_i - theta_{i+1}   (table ... collar-bit)
-    y[N-1 : 2N-1]  speeds   w_i = theta_i'                (table, pipes, collar, bit)
-    y[2N-1]        bit angle theta_b
-    y[2N]          work done by the drive torque on the table      (int ups w_0)
-    y[2N+1]        energy dissipated by viscous damping            (int sum c dw^2)
-    y[2N+2]        work done by the bit friction                   (int T_b w_b)
+The state vector ``y`` follows :class:`~.layout.StateLayout` (twists, speeds, bit angle,
+work integrals); every kernel takes the string as one :class:`KernelSystem` (chain arrays
+and friction law) and reads offsets from its layout (:func:`layout_of`).
 
 Modes: ``+1`` slip forward, ``-1`` slip backward (the sign-symmetric friction of eq. (4)),
 ``0`` stick (eq. (7)). Every event function is positive while its mode holds and the mode
@@ -24,11 +19,13 @@ interpolant of the event function and confirmed on the Runge-Kutta flow.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ._jit import jit, jit_parallel, prange
+from .layout import StateLayout, state_layout
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -72,12 +69,6 @@ _B1, _B3, _B4, _B5, _B6 = (float(DP5_B[i]) for i in (0, 2, 3, 4, 5))
 
 
 @jit
-def state_size(n_disks: int) -> int:
-    """Length of the kernel state vector for ``n_disks`` disks."""
-    return 2 * n_disks + 3
-
-
-@jit
 def friction_magnitude(slip: float, eps: float, mu_c: float, mu_s: float, decay: float) -> float:
     """``[mu_cb + (mu_sb - mu_cb) exp(-a s)] eps``: the slip friction of eq. (4) and (6) at the
     slip speed ``s = mode * w_b`` (``|w_b|`` in slip; smooth, not kinked, through ``s = 0``)."""
@@ -91,23 +82,45 @@ def friction_slope(slip: float, eps: float, mu_c: float, mu_s: float, decay: flo
     return eps * (mu_s - mu_c) * decay * math.exp(-decay * slip)
 
 
+class KernelSystem(NamedTuple):
+    """The drill string as the compiled kernels see it: the chain arrays of eq. (3) and the
+    friction law of eq. (4), one argument instead of seven. Kernels get the state layout
+    from it with :func:`layout_of`."""
+
+    inv_inertia: FloatArray  # (N,) 1 / J_i
+    link_damping: FloatArray  # (N - 1,) c of each link
+    link_stiffness: FloatArray  # (N - 1,) k of each link
+    ground_damping: FloatArray  # (N,) damping of each disk to ground
+    mu_c: float  # Coulomb friction coefficient mu_cb
+    mu_s: float  # static friction coefficient mu_sb
+    decay: float  # decay rate a of the Stribeck term
+
+
 @jit
-def chain_field(
-    x: FloatArray,
-    inv_inertia: FloatArray,
-    link_c: FloatArray,
-    link_k: FloatArray,
-    ground: FloatArray,
-    out: FloatArray,
-) -> float:
+def layout_of(system: KernelSystem) -> StateLayout:
+    """The layout of the state vector of ``system``.
+
+    Computed rather than stored in :class:`KernelSystem`: numba's parallel loops cannot
+    take a named tuple nested in another.
+    """
+    return state_layout(system.inv_inertia.size)
+
+
+@jit
+def chain_field(x: FloatArray, system: KernelSystem, out: FloatArray) -> float:
     """The chain of eq. (3) without drive or friction: twist rates ``D w`` and accelerations
     ``-J^-1 (C w + D^T k d)`` of the reduced state ``x`` (twists, speeds) into ``out``.
 
     Returns the viscous dissipation ``sum c (w_i - w_{i+1})^2 + sum c_g w_i^2``. Being
     linear, the same operator applied to a tangent vector is the linearised chain.
     """
-    n = inv_inertia.size
-    w0 = n - 1
+    inv_inertia = system.inv_inertia
+    link_c = system.link_damping
+    link_k = system.link_stiffness
+    ground = system.ground_damping
+    layout = layout_of(system)
+    n = layout.n_disks
+    w0 = layout.speeds
     transmitted = 0.0  # torque of the link above the current disk
     dissipation = 0.0
     for i in range(n):
@@ -125,75 +138,81 @@ def chain_field(
 
 
 @jit
-def reaction_torque(
-    y: FloatArray, link_c: FloatArray, link_k: FloatArray, ground: FloatArray
-) -> float:
+def reaction_torque(y: FloatArray, system: KernelSystem) -> float:
     """``tau_r = zeta_b (w_r - w_b) + beta_b (theta_r - theta_b) - zeta_rb w_b`` (eq. (4), (8))."""
-    n = ground.size
-    w_r = y[2 * n - 3]
-    w_b = y[2 * n - 2]
-    return float(link_c[n - 2] * (w_r - w_b) + link_k[n - 2] * y[n - 2] - ground[n - 1] * w_b)
+    layout = layout_of(system)
+    bit_link = layout.speeds - 1  # the collar-bit link (its twist is the last twist)
+    w_r = y[layout.bit_speed - 1]
+    w_b = y[layout.bit_speed]
+    return float(
+        system.link_damping[bit_link] * (w_r - w_b)
+        + system.link_stiffness[bit_link] * y[bit_link]
+        - system.ground_damping[layout.n_disks - 1] * w_b
+    )
+
+
+def reaction_gradient(system: KernelSystem) -> FloatArray:
+    """Gradient of :func:`reaction_torque` (a linear function) in the reduced state."""
+    layout = layout_of(system)
+    bit_link = layout.speeds - 1
+    gradient = np.zeros(layout.reduced_size)
+    gradient[bit_link] = system.link_stiffness[bit_link]
+    gradient[layout.bit_speed - 1] = system.link_damping[bit_link]
+    gradient[layout.bit_speed] = -(
+        system.link_damping[bit_link] + system.ground_damping[layout.n_disks - 1]
+    )
+    return gradient
 
 
 @jit
 def vector_field(
-    y: FloatArray,
-    mode: int,
-    ups: float,
-    eps: float,
-    inv_inertia: FloatArray,
-    link_c: FloatArray,
-    link_k: FloatArray,
-    ground: FloatArray,
-    friction: FloatArray,
-    out: FloatArray,
+    y: FloatArray, mode: int, ups: float, eps: float, system: KernelSystem, out: FloatArray
 ) -> None:
     """Write ``dy/dtau`` of eq. (5) (slip, ``mode = +-1``) or eq. (7) (stick, ``mode = 0``)."""
-    n = inv_inertia.size
-    w0 = n - 1
-    w_b = y[w0 + n - 1]
+    layout = layout_of(system)
+    inv_inertia = system.inv_inertia
+    w0 = layout.speeds
+    bit = layout.bit_speed
+    w_b = y[bit]
     bit_friction = 0.0
     if mode != 0:
         # eq. (4) continued smoothly past w_b = 0 (mode * w_b, not |w_b|): the Runge-Kutta
         # stages of the step that holds a stop event must not straddle the kink of |w_b|
         slip = mode * w_b
-        bit_friction = mode * friction_magnitude(slip, eps, friction[0], friction[1], friction[2])
-    dissipation = chain_field(y, inv_inertia, link_c, link_k, ground, out)
+        bit_friction = mode * friction_magnitude(slip, eps, system.mu_c, system.mu_s, system.decay)
+    dissipation = chain_field(y, system, out)
     out[w0] += ups * inv_inertia[0]
     if mode == 0:
-        out[w0 + n - 1] = 0.0
+        out[bit] = 0.0
     else:
-        out[w0 + n - 1] -= bit_friction * inv_inertia[n - 1]
-    out[2 * n - 1] = w_b
-    out[2 * n] = ups * y[w0]
-    out[2 * n + 1] = dissipation
-    out[2 * n + 2] = bit_friction * w_b
+        out[bit] -= bit_friction * inv_inertia[layout.n_disks - 1]
+    work = layout.work
+    out[layout.bit_angle] = w_b
+    out[work] = ups * y[w0]
+    out[work + 1] = dissipation
+    out[work + 2] = bit_friction * w_b
 
 
 @jit
 def event_value(
-    y: FloatArray,
-    dy: FloatArray,
-    mode: int,
-    which: int,
-    eps: float,
-    link_c: FloatArray,
-    link_k: FloatArray,
-    ground: FloatArray,
-    mu_s: float,
+    y: FloatArray, dy: FloatArray, mode: int, which: int, eps: float, system: KernelSystem
 ) -> tuple[float, float]:
     """Event function ``g`` (positive inside the mode) and its time derivative.
 
     In slip (``which`` ignored): ``g = s w_b``. In stick, ``which = +1`` gives
     ``mu_sb eps - tau_r`` (break-away forwards) and ``which = -1`` gives ``mu_sb eps + tau_r``.
     """
-    n = ground.size
+    layout = layout_of(system)
+    bit = layout.bit_speed
     if mode != 0:
-        return mode * y[2 * n - 2], mode * dy[2 * n - 2]
-    tau = reaction_torque(y, link_c, link_k, ground)
+        return mode * y[bit], mode * dy[bit]
+    tau = reaction_torque(y, system)
     # In stick w_b = w_b' = 0, so tau_r' = zeta_b w_r' + beta_b d_r'.
-    dtau = link_c[n - 2] * dy[2 * n - 3] + link_k[n - 2] * dy[n - 2]
-    return mu_s * eps - which * tau, -which * dtau
+    bit_link = layout.speeds - 1
+    dtau = (
+        system.link_damping[bit_link] * dy[bit - 1] + system.link_stiffness[bit_link] * dy[bit_link]
+    )
+    return system.mu_s * eps - which * tau, -which * dtau
 
 
 @jit
@@ -204,35 +223,32 @@ def rk_step(
     mode: int,
     ups: float,
     eps: float,
-    inv_inertia: FloatArray,
-    link_c: FloatArray,
-    link_k: FloatArray,
-    ground: FloatArray,
-    friction: FloatArray,
+    system: KernelSystem,
     stages: FloatArray,
     y_new: FloatArray,
 ) -> None:
-    """One Dormand-Prince 5th-order step of length ``h`` from ``y`` (with ``k1 = f(y)``)."""
+    """One Dormand-Prince 5th-order step of length ``h`` from ``y`` (with ``k1 = f(y)``);
+    ``stages`` (6, size) is scratch space."""
     m = y.size
     tmp = stages[0]
     k2, k3, k4, k5, k6 = stages[1], stages[2], stages[3], stages[4], stages[5]
     for j in range(m):
         tmp[j] = y[j] + h * _A21 * k1[j]
-    vector_field(tmp, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, k2)
+    vector_field(tmp, mode, ups, eps, system, k2)
     for j in range(m):
         tmp[j] = y[j] + h * (_A31 * k1[j] + _A32 * k2[j])
-    vector_field(tmp, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, k3)
+    vector_field(tmp, mode, ups, eps, system, k3)
     for j in range(m):
         tmp[j] = y[j] + h * (_A41 * k1[j] + _A42 * k2[j] + _A43 * k3[j])
-    vector_field(tmp, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, k4)
+    vector_field(tmp, mode, ups, eps, system, k4)
     for j in range(m):
         tmp[j] = y[j] + h * (_A51 * k1[j] + _A52 * k2[j] + _A53 * k3[j] + _A54 * k4[j])
-    vector_field(tmp, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, k5)
+    vector_field(tmp, mode, ups, eps, system, k5)
     for j in range(m):
         tmp[j] = y[j] + h * (
             _A61 * k1[j] + _A62 * k2[j] + _A63 * k3[j] + _A64 * k4[j] + _A65 * k5[j]
         )
-    vector_field(tmp, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, k6)
+    vector_field(tmp, mode, ups, eps, system, k6)
     for j in range(m):
         y_new[j] = y[j] + h * (
             _B1 * k1[j] + _B3 * k3[j] + _B4 * k4[j] + _B5 * k5[j] + _B6 * k6[j]
@@ -266,30 +282,28 @@ def hermite_interior_minimum(g0: float, d0: float, g1: float, d1: float) -> tupl
     return best, where
 
 
+class StepStart(NamedTuple):
+    """The start of a Runge-Kutta step in which an event is located, with scratch space:
+    state ``y0``, its field ``k1``, the mode and commands, and arrays for probe steps."""
+
+    y0: FloatArray
+    k1: FloatArray
+    mode: int
+    ups: float
+    eps: float
+    system: KernelSystem
+    stages: FloatArray  # (6, size) Runge-Kutta stages
+    y_probe: FloatArray  # state after a probe step
+    dy_probe: FloatArray  # its field
+
+
 @jit
-def _event_after(
-    theta: float,
-    y0: FloatArray,
-    k1: FloatArray,
-    mode: int,
-    which: int,
-    ups: float,
-    eps: float,
-    inv_inertia: FloatArray,
-    link_c: FloatArray,
-    link_k: FloatArray,
-    ground: FloatArray,
-    friction: FloatArray,
-    stages: FloatArray,
-    y_out: FloatArray,
-    dy_out: FloatArray,
-) -> tuple[float, float]:
+def _event_after(theta: float, step: StepStart, which: int) -> tuple[float, float]:
     """Event function and slope after a Runge-Kutta step of length ``theta`` from ``y0``."""
-    rk_step(
-        y0, k1, theta, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, stages, y_out
-    )
-    vector_field(y_out, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, dy_out)
-    return event_value(y_out, dy_out, mode, which, eps, link_c, link_k, ground, friction[1])
+    s = step
+    rk_step(s.y0, s.k1, theta, s.mode, s.ups, s.eps, s.system, s.stages, s.y_probe)
+    vector_field(s.y_probe, s.mode, s.ups, s.eps, s.system, s.dy_probe)
+    return event_value(s.y_probe, s.dy_probe, s.mode, which, s.eps, s.system)
 
 
 @jit
@@ -299,20 +313,8 @@ def _bracketed_root(
     hi: float,
     g_hi: float,
     of_slope: bool,
-    y0: FloatArray,
-    k1: FloatArray,
-    mode: int,
+    step: StepStart,
     which: int,
-    ups: float,
-    eps: float,
-    inv_inertia: FloatArray,
-    link_c: FloatArray,
-    link_k: FloatArray,
-    ground: FloatArray,
-    friction: FloatArray,
-    stages: FloatArray,
-    y_out: FloatArray,
-    dy_out: FloatArray,
 ) -> float:
     """Zero in [lo, hi] of the event function after a step (or of its slope, ``of_slope``).
 
@@ -329,10 +331,7 @@ def _bracketed_root(
         x = guess if lo < guess < hi else (lo * g_hi - hi * g_lo) / (g_hi - g_lo)
         if not lo < x < hi:
             x = 0.5 * (lo + hi)
-        value, slope = _event_after(
-            x, y0, k1, mode, which, ups, eps, inv_inertia, link_c, link_k, ground, friction,
-            stages, y_out, dy_out,
-        )
+        value, slope = _event_after(x, step, which)
         if of_slope:
             value = slope
         if value == 0.0:
@@ -356,56 +355,27 @@ def _bracketed_root(
 
 @jit
 def _earliest_event(
-    h: float,
-    y0: FloatArray,
-    k1: FloatArray,
-    y1: FloatArray,
-    f1: FloatArray,
-    mode: int,
-    ups: float,
-    eps: float,
-    inv_inertia: FloatArray,
-    link_c: FloatArray,
-    link_k: FloatArray,
-    ground: FloatArray,
-    friction: FloatArray,
-    stages: FloatArray,
-    y_out: FloatArray,
-    dy_out: FloatArray,
+    h: float, step: StepStart, y1: FloatArray, f1: FloatArray
 ) -> tuple[float, int]:
-    """Earliest event in (0, h] of the step ``y0 -> y1``: (time in the step, which), or
-    (-1, 0) when the mode holds through the whole step."""
+    """Earliest event in (0, h] of the step ``y0 -> y1`` (``f1`` the field at ``y1``):
+    (time in the step, which), or (-1, 0) when the mode holds through the whole step."""
     best_time = -1.0
     best_which = 0
+    mode, eps, system = step.mode, step.eps, step.system
     n_functions = 1 if mode != 0 else 2
     for index in range(n_functions):
         which = 1 if index == 0 else -1
-        g0, s0 = event_value(y0, k1, mode, which, eps, link_c, link_k, ground, friction[1])
-        g1, s1 = event_value(y1, f1, mode, which, eps, link_c, link_k, ground, friction[1])
+        g0, s0 = event_value(step.y0, step.k1, mode, which, eps, system)
+        g1, s1 = event_value(y1, f1, mode, which, eps, system)
         hi = -1.0
         if g1 <= 0.0:
-            if g0 <= 0.0:
-                # the mode began on its own boundary and did not get away from it
-                hi = 0.0
-            else:
-                hi = _bracketed_root(
-                    0.0, g0, h, g1, False, y0, k1, mode, which, ups, eps, inv_inertia, link_c,
-                    link_k, ground, friction, stages, y_out, dy_out,
-                )
+            # g0 <= 0: the mode began on its own boundary and did not get away from it
+            hi = 0.0 if g0 <= 0.0 else _bracketed_root(0.0, g0, h, g1, False, step, which)
         elif g0 > 0.0 and hermite_interior_minimum(g0, s0 * h, g1, s1 * h)[0] <= 0.0:
-            t_min = _bracketed_root(
-                0.0, s0, h, s1, True, y0, k1, mode, which, ups, eps, inv_inertia, link_c,
-                link_k, ground, friction, stages, y_out, dy_out,
-            )
-            g_min, _ = _event_after(
-                t_min, y0, k1, mode, which, ups, eps, inv_inertia, link_c, link_k, ground,
-                friction, stages, y_out, dy_out,
-            )
+            t_min = _bracketed_root(0.0, s0, h, s1, True, step, which)
+            g_min, _ = _event_after(t_min, step, which)
             if g_min <= 0.0:
-                hi = _bracketed_root(
-                    0.0, g0, t_min, g_min, False, y0, k1, mode, which, ups, eps, inv_inertia,
-                    link_c, link_k, ground, friction, stages, y_out, dy_out,
-                )
+                hi = _bracketed_root(0.0, g0, t_min, g_min, False, step, which)
         if hi >= 0.0 and (best_time < 0.0 or hi < best_time):
             best_time = hi
             best_which = which
@@ -414,25 +384,18 @@ def _earliest_event(
 
 @jit
 def _switch_mode(
-    y: FloatArray,
-    mode: int,
-    which: int,
-    eps: float,
-    link_c: FloatArray,
-    link_k: FloatArray,
-    ground: FloatArray,
-    mu_s: float,
+    y: FloatArray, mode: int, which: int, eps: float, system: KernelSystem
 ) -> tuple[int, int]:
     """New mode and event kind at an event of ``mode`` (the state sits on the boundary)."""
-    n = ground.size
+    bit = layout_of(system).bit_speed
     if mode == 0:
-        y[2 * n - 2] = 0.0
+        y[bit] = 0.0
         if which == 1:
             return SLIP_FORWARD, EVENT_BREAKAWAY_FORWARD
         return SLIP_BACKWARD, EVENT_BREAKAWAY_BACKWARD
-    y[2 * n - 2] = 0.0  # the bit speed is zero on the switching manifold Gamma
-    tau = reaction_torque(y, link_c, link_k, ground)
-    break_away = mu_s * eps
+    y[bit] = 0.0  # the bit speed is zero on the switching manifold Gamma
+    tau = reaction_torque(y, system)
+    break_away = system.mu_s * eps
     if mode * tau >= break_away:
         return mode, EVENT_GRAZE
     if -mode * tau >= break_away:
@@ -449,11 +412,7 @@ def advance(
     max_step: float,
     ups: float,
     eps: float,
-    inv_inertia: FloatArray,
-    link_c: FloatArray,
-    link_k: FloatArray,
-    ground: FloatArray,
-    friction: FloatArray,
+    system: KernelSystem,
     event_time: FloatArray,
     event_kind: IntArray,
 ) -> tuple[int, int, int]:
@@ -476,19 +435,15 @@ def advance(
     capacity = event_time.size
     n_events = 0
     t = t_start
-    vector_field(y, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, k1)
+    vector_field(y, mode, ups, eps, system, k1)
     for step in range(1, n_steps + 1):
         t_target = t_end if step == n_steps else t_start + step * (span / n_steps)
         while t < t_target:
             h = t_target - t
-            rk_step(
-                y, k1, h, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, stages, y1
-            )
-            vector_field(y1, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, f1)
-            theta, which = _earliest_event(
-                h, y, k1, y1, f1, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction,
-                stages, y_event, dy_event,
-            )
+            rk_step(y, k1, h, mode, ups, eps, system, stages, y1)
+            vector_field(y1, mode, ups, eps, system, f1)
+            start = StepStart(y, k1, mode, ups, eps, system, stages, y_event, dy_event)
+            theta, which = _earliest_event(h, start, y1, f1)
             if theta < 0.0:
                 y[:] = y1
                 k1[:] = f1
@@ -497,22 +452,19 @@ def advance(
             if n_events >= capacity:
                 return mode, n_events, STATUS_EVENT_LIMIT
             if theta > 0.0:
-                rk_step(
-                    y, k1, theta, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction,
-                    stages, y1,
-                )
+                rk_step(y, k1, theta, mode, ups, eps, system, stages, y1)
                 y[:] = y1
             if theta == 0.0 and mode != 0:
                 # released exactly at break-away but the bit does not move off: stick again
-                y[2 * inv_inertia.size - 2] = 0.0
+                y[layout_of(system).bit_speed] = 0.0
                 mode, kind = STICK, EVENT_FAILED_BREAKAWAY
             else:
-                mode, kind = _switch_mode(y, mode, which, eps, link_c, link_k, ground, friction[1])
+                mode, kind = _switch_mode(y, mode, which, eps, system)
             t = min(t + theta, t_target)
             event_time[n_events] = t
             event_kind[n_events] = kind
             n_events += 1
-            vector_field(y, mode, ups, eps, inv_inertia, link_c, link_k, ground, friction, k1)
+            vector_field(y, mode, ups, eps, system, k1)
     return mode, n_events, STATUS_OK
 
 
@@ -520,31 +472,24 @@ def advance(
 def advance_batch(
     states: FloatArray,
     modes: IntArray,
-    t_start: float,
-    t_end: float,
+    duration: float,
     max_step: float,
     ups: float,
     eps: float,
-    inv_inertia: FloatArray,
-    link_c: FloatArray,
-    link_k: FloatArray,
-    ground: FloatArray,
-    friction: FloatArray,
+    system: KernelSystem,
     event_limit: int,
     event_counts: IntArray,
     status: IntArray,
 ) -> None:
-    """Advance many trajectories (rows of ``states``) in parallel, in place.
-
-    ``event_counts[i, kind]`` counts the events of each kind of trajectory ``i``.
-    """
+    """Advance many trajectories (rows of ``states``) over ``[0, duration]`` in parallel, in
+    place. ``event_counts[i, kind]`` counts the events of each kind of trajectory ``i``;
+    ``status[i]`` is its :func:`advance` status."""
     for i in prange(states.shape[0]):
         times = np.empty(event_limit)
         kinds = np.empty(event_limit, dtype=np.int64)
         row = states[i].copy()
         mode, n_events, code = advance(
-            row, modes[i], t_start, t_end, max_step, ups, eps, inv_inertia, link_c, link_k,
-            ground, friction, times, kinds,
+            row, modes[i], 0.0, duration, max_step, ups, eps, system, times, kinds
         )
         states[i] = row
         modes[i] = mode

@@ -63,14 +63,11 @@ class Stepper:
         On a Zeno error the state is left as it was before the call.
         """
         check_positive("interval", interval)
-        s = self.system
-        c = s.chain
         y = self.state.y.copy()
         t0 = self.state.time
         mode, n_events, status = kernel.advance(
             y, int(self.state.mode), t0, t0 + interval, self.max_step, point.ups, point.eps,
-            s.inv_inertia, c.link_damping, c.link_stiffness, c.ground_damping, s.friction,
-            self._event_time, self._event_kind,
+            self.system.kernel, self._event_time, self._event_kind,
         )
         if status == kernel.STATUS_EVENT_LIMIT:
             raise ZenoError(
@@ -206,13 +203,11 @@ def advance_batch(
         )
     for row, mode in zip(states, modes, strict=True):
         system.check_state(row, Mode(int(mode)))
-    c = system.chain
     counts = np.zeros((states.shape[0], len(EventKind)), dtype=np.int64)
     status = np.zeros(states.shape[0], dtype=np.int64)
     kernel.advance_batch(
-        states, modes, 0.0, duration, max_step, point.ups, point.eps, system.inv_inertia,
-        c.link_damping, c.link_stiffness, c.ground_damping, system.friction, event_limit, counts,
-        status,
+        states, modes, duration, max_step, point.ups, point.eps, system.kernel, event_limit,
+        counts, status,
     )
     return BatchResult(states, modes, counts, status)
 

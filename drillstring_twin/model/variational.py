@@ -22,10 +22,12 @@ from .kernel import (
     DP5_A,
     DP5_B,
     SLIP_FORWARD,
+    KernelSystem,
     chain_field,
     friction_magnitude,
     friction_slope,
     hermite_interior_minimum,
+    layout_of,
     vector_field,
 )
 
@@ -35,22 +37,17 @@ PARAM_NONE = 0
 PARAM_UPS = 1
 PARAM_EPS = 2
 
+
 @jit
-def _tangent_field(
-    rows: FloatArray,
-    slope: float,
-    inv_inertia: FloatArray,
-    link_c: FloatArray,
-    link_k: FloatArray,
-    ground: FloatArray,
-    out: FloatArray,
-) -> None:
+def _tangent_field(rows: FloatArray, slope: float, system: KernelSystem, out: FloatArray) -> None:
     """``out[r] = A(q) rows[r]`` for every row: the slip Jacobian of eq. (5) (reduced state),
     the linear chain plus the friction weakening ``q`` as negative damping on the bit."""
-    n = inv_inertia.size
+    layout = layout_of(system)
+    bit = layout.bit_speed
+    bit_inertia = system.inv_inertia[layout.n_disks - 1]
     for r in range(rows.shape[0]):
-        chain_field(rows[r], inv_inertia, link_c, link_k, ground, out[r])
-        out[r, 2 * n - 2] += slope * rows[r, 2 * n - 2] * inv_inertia[n - 1]
+        chain_field(rows[r], system, out[r])
+        out[r, bit] += slope * rows[r, bit] * bit_inertia
 
 
 @jit
@@ -60,27 +57,24 @@ def _augmented_field(
     param: int,
     ups: float,
     eps: float,
-    inv_inertia: FloatArray,
-    link_c: FloatArray,
-    link_k: FloatArray,
-    ground: FloatArray,
-    friction: FloatArray,
+    system: KernelSystem,
     dy: FloatArray,
     drows: FloatArray,
 ) -> None:
     """Field of the state (kernel layout) and of the tangent rows; the last row carries the
     command sensitivity when ``param`` is set."""
-    n = inv_inertia.size
-    vector_field(y, SLIP_FORWARD, ups, eps, inv_inertia, link_c, link_k, ground, friction, dy)
-    w_b = y[2 * n - 2]
-    slope = friction_slope(w_b, eps, friction[0], friction[1], friction[2])
-    _tangent_field(rows, slope, inv_inertia, link_c, link_k, ground, drows)
+    layout = layout_of(system)
+    vector_field(y, SLIP_FORWARD, ups, eps, system, dy)
+    w_b = y[layout.bit_speed]
+    slope = friction_slope(w_b, eps, system.mu_c, system.mu_s, system.decay)
+    _tangent_field(rows, slope, system, drows)
     last = rows.shape[0] - 1
     if param == PARAM_UPS:
-        drows[last, n - 1] += inv_inertia[0]
+        drows[last, layout.speeds] += system.inv_inertia[0]  # the drive acts on the table
     elif param == PARAM_EPS:
-        drows[last, 2 * n - 2] -= (
-            friction_magnitude(w_b, 1.0, friction[0], friction[1], friction[2]) * inv_inertia[n - 1]
+        drows[last, layout.bit_speed] -= (
+            friction_magnitude(w_b, 1.0, system.mu_c, system.mu_s, system.decay)
+            * system.inv_inertia[layout.n_disks - 1]
         )
 
 
@@ -92,24 +86,19 @@ def slip_flow(
     param: int,
     ups: float,
     eps: float,
-    inv_inertia: FloatArray,
-    link_c: FloatArray,
-    link_k: FloatArray,
-    ground: FloatArray,
-    friction: FloatArray,
+    system: KernelSystem,
     tangents: FloatArray,
 ) -> tuple[float, float]:
     """Integrate forward slip (eq. (5)) over ``duration`` in ``n_steps`` equal steps, in place.
 
     ``y`` is a kernel state (its bit angle accumulates the integral of the bit speed).
-    ``tangents`` (rows, 2N - 1) holds tangent vectors of the reduced state, advanced by
+    ``tangents`` (rows, reduced size) holds tangent vectors of the reduced state, advanced by
     the linearised flow; with ``param`` set, its last row is advanced with the inhomogeneous
     term of that command (start it at zero to get ``dx/d(command)``).
     Returns the lowest interior local minimum of the bit speed (from the cubic Hermite
     interpolant of each step) and its time, or ``(inf, nan)`` when the bit speed has no
     local minimum inside the segment.
     """
-    n = inv_inertia.size
     m = y.size
     k = tangents.shape[0]
     r = tangents.shape[1]
@@ -118,11 +107,10 @@ def slip_flow(
     stage_t = np.empty((7, k, r))
     y_tmp = np.empty(m)
     t_tmp = np.empty((k, r))
-    w_index = 2 * n - 2
+    w_index = layout_of(system).bit_speed
     best = math.inf
     best_time = math.nan
-    _augmented_field(y, tangents, param, ups, eps, inv_inertia, link_c, link_k, ground,
-                     friction, stage_y[0], stage_t[0])
+    _augmented_field(y, tangents, param, ups, eps, system, stage_y[0], stage_t[0])
     for step in range(n_steps):
         w_start = y[w_index]
         slope_start = stage_y[0, w_index]
@@ -138,8 +126,7 @@ def slip_flow(
                     for c in range(s + 1):
                         acc += DP5_A[s, c] * stage_t[c, a, j]
                     t_tmp[a, j] = tangents[a, j] + h * acc
-            _augmented_field(y_tmp, t_tmp, param, ups, eps, inv_inertia, link_c, link_k,
-                             ground, friction, stage_y[s + 1], stage_t[s + 1])
+            _augmented_field(y_tmp, t_tmp, param, ups, eps, system, stage_y[s + 1], stage_t[s + 1])
         for j in range(m):
             acc = 0.0
             for c in range(6):
@@ -151,8 +138,7 @@ def slip_flow(
                 for c in range(6):
                     acc += DP5_B[c] * stage_t[c, a, j]
                 tangents[a, j] += h * acc
-        _augmented_field(y, tangents, param, ups, eps, inv_inertia, link_c, link_k, ground,
-                         friction, stage_y[0], stage_t[0])
+        _augmented_field(y, tangents, param, ups, eps, system, stage_y[0], stage_t[0])
         value, where = hermite_interior_minimum(
             w_start, slope_start * h, y[w_index], stage_y[0, w_index] * h
         )
