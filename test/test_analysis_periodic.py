@@ -24,7 +24,7 @@ from drillstring_twin.analysis.continuation import (
     continuation,
 )
 from drillstring_twin.analysis.periodic import (
-    Path,
+    CommandPath,
     StickSlipProblem,
     TorsionalProblem,
     simulation_seed,
@@ -122,7 +122,7 @@ def test_branches_meet_at_grazing_and_f2_ends_the_stable_cycles(
 def test_continuation_returns_only_converged_admissible_points(
     system: DrillString, fig4: BifurcationDiagram
 ) -> None:
-    path = Path(FIG4.vary, FIG4.fixed)
+    path = CommandPath(FIG4.vary, FIG4.fixed)
     problems = {
         "torsional": TorsionalProblem(system, path),
         "stick_slip": StickSlipProblem(system, path),
@@ -141,7 +141,7 @@ def test_continuation_returns_only_converged_admissible_points(
 def test_saltation_monodromy_matches_finite_differences(
     system: DrillString, fig4: BifurcationDiagram
 ) -> None:
-    path = Path(FIG4.vary, FIG4.fixed)
+    path = CommandPath(FIG4.vary, FIG4.fixed)
     problem = StickSlipProblem(system, path)
     branch = fig4.continuation_branches["stick_slip"]
     near_grazing = next(p for p in branch.points if 0.01 < p.monitors["stick_time"] < 0.05)
@@ -168,7 +168,7 @@ def test_saltation_monodromy_matches_finite_differences(
 def test_torsional_monodromy_matches_finite_differences(
     system: DrillString, fig4: BifurcationDiagram
 ) -> None:
-    path = Path(FIG4.vary, FIG4.fixed)
+    path = CommandPath(FIG4.vary, FIG4.fixed)
     problem = TorsionalProblem(system, path)
     point = fig4.continuation_branches["torsional"].points[5]
     orbit = problem.orbit(point.state, point.param)
@@ -190,7 +190,7 @@ def _cycle_periods(system: DrillString, x0: np.ndarray, point: object, t_end: fl
 def test_floquet_stability_agrees_with_simulation(
     system: DrillString, fig4: BifurcationDiagram
 ) -> None:
-    path = Path(FIG4.vary, FIG4.fixed)
+    path = CommandPath(FIG4.vary, FIG4.fixed)
     problem = StickSlipProblem(system, path)
     branch = fig4.continuation_branches["stick_slip"]
     kick = np.zeros(2 * system.n_disks - 1)
@@ -213,7 +213,7 @@ def test_floquet_stability_agrees_with_simulation(
 
 
 def test_simulated_cycle_lies_on_the_section(system: DrillString) -> None:
-    path = Path(FIG4.vary, FIG4.fixed)
+    path = CommandPath(FIG4.vary, FIG4.fixed)
     seed = simulation_seed(system, path, EPS_FIG3)
     assert seed is not None
     assert seed.u[-2] + seed.u[-1] == pytest.approx(1.0888, abs=1e-4)  # the Fig. 3 period
@@ -291,18 +291,18 @@ def test_reproduce_fails_when_a_value_is_off(
 def test_interrupted_diagram_keeps_what_it_computed(
     system: DrillString, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from drillstring_twin.analysis import periodic
+    from drillstring_twin.analysis.periodic import shooting
 
     calls = {"n": 0}
-    original = periodic.slip_segment
+    original = shooting.slip_segment
 
-    def interrupt_later(*args: object, **kwargs: object) -> periodic.SlipSegment:
+    def interrupt_later(*args: object, **kwargs: object) -> shooting.SlipSegment:
         calls["n"] += 1
         if calls["n"] > 40:
             raise KeyboardInterrupt
         return original(*args, **kwargs)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(periodic, "slip_segment", interrupt_later)
+    monkeypatch.setattr(shooting, "slip_segment", interrupt_later)
     diagram = bifurcation_diagram(system, FIG4.vary, FIG4.fixed, FIG4.bounds)
     assert diagram.interrupted
     names = [branch.name for branch in diagram.branches]

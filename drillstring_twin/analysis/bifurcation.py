@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path as FilePath
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -25,9 +25,9 @@ from ..model import DrillString, ParameterError, equilibrium_branch
 from ..output import save_figure
 from .continuation import Branch, Progress
 from .periodic import (
+    CommandPath,
     OrbitError,
     OrbitOptions,
-    Path,
     Seed,
     SweepParameter,
     grazing_point,
@@ -165,7 +165,7 @@ def bifurcation_diagram(
 ) -> BifurcationDiagram:
     """The full one-parameter diagram of a path; Ctrl-C returns the part computed so far
     (``interrupted`` is then set)."""
-    path = Path(vary, fixed)
+    path = CommandPath(vary, fixed)
     window = _check_bounds(bounds)
     diagram = BifurcationDiagram(system.params.n_pipes, vary, path.fixed, window)
     try:
@@ -179,7 +179,7 @@ def bifurcation_diagram(
 
 
 def _equilibria(
-    system: DrillString, path: Path, window: tuple[float, float], diagram: BifurcationDiagram
+    system: DrillString, path: CommandPath, window: tuple[float, float], diagram: BifurcationDiagram
 ) -> None:
     equilibria = equilibrium_branch(system, path.vary, path.fixed, window, n_samples=600)
     rotation = equilibria.rotation
@@ -201,7 +201,7 @@ def _equilibria(
 
 def _orbits(
     system: DrillString,
-    path: Path,
+    path: CommandPath,
     window: tuple[float, float],
     diagram: BifurcationDiagram,
     orbit_options: OrbitOptions | None,
@@ -240,7 +240,7 @@ def _orbits(
             return
 
 
-def _simulated(system: DrillString, path: Path, diagram: BifurcationDiagram) -> Seed | None:
+def _simulated(system: DrillString, path: CommandPath, diagram: BifurcationDiagram) -> Seed | None:
     """A simulated stick-slip cycle between BEB and H (the window where it usually lives)."""
     marks = {p.type: p.value for p in diagram.points}
     low, high = diagram.bounds
@@ -270,7 +270,7 @@ def _record(diagram: BifurcationDiagram, name: str, branch: Branch) -> None:
         diagram.interrupted = True
 
 
-def plot_diagram(diagram: BifurcationDiagram, path: str | FilePath) -> FilePath:
+def plot_diagram(diagram: BifurcationDiagram, path: str | Path) -> Path:
     """Fig. 4-style picture: stable branches solid, unstable dashed, special points labelled."""
     import matplotlib
 

@@ -1,4 +1,5 @@
-"""The model layer: parameters, chain, hybrid stick/slip system, steppers, equilibria, regime.
+"""The model layer: parameters, chain, state layout, hybrid stick/slip system, steppers,
+equilibria, regime.
 
 Pure numpy/scipy (numba optional); nothing here imports ROS.
 """
@@ -19,6 +20,7 @@ from .equilibria import (
     sticking_state,
 )
 from .hybrid import DrillString, EventKind, HybridState, Mode, OperatingPoint
+from .layout import StateLayout, state_layout
 from .parameters import ModelParameters, ParameterError, SIScale
 from .pipes import change_pipe_count
 from .regime import Regime, RegimeReport, RegimeThresholds, classify, stick_slip_severity
@@ -54,6 +56,7 @@ __all__ = [
     "RegimeThresholds",
     "SIScale",
     "SpecialPoint",
+    "StateLayout",
     "Stepper",
     "Trajectory",
     "ZenoError",
@@ -70,6 +73,7 @@ __all__ = [
     "rotation_speeds",
     "simulate",
     "stable_rotation",
+    "state_layout",
     "stick_slip_severity",
     "sticking_state",
 ]

@@ -1,8 +1,9 @@
-"""The hybrid drill-string system of eq. (3)-(8): state layout, modes, linearisations.
+"""The hybrid drill-string system of eq. (3)-(8): modes, states, linearisations.
 
 :class:`DrillString` binds the model parameters to the compiled kernel of
-:mod:`drillstring_twin.model.kernel` and offers the quantities a user asks of a state:
-absolute angles, the torque on bit, stored energy and the work integrals.
+:mod:`drillstring_twin.model.kernel` (as one :class:`~.kernel.KernelSystem`) and to the
+state layout of :mod:`drillstring_twin.model.layout`, and offers the quantities a user asks
+of a state: absolute angles, the torque on bit, stored energy and the work integrals.
 """
 
 from __future__ import annotations
@@ -71,8 +72,8 @@ class DrillString:
 
     params: ModelParameters
     chain: Chain = field(init=False)
-    layout: StateLayout = field(init=False, repr=False)
-    kernel: kernel.KernelSystem = field(init=False, repr=False)
+    layout: StateLayout = field(init=False, repr=False)  # where each part of a state lives
+    kernel: kernel.KernelSystem = field(init=False, repr=False)  # what the kernels take
 
     def __post_init__(self) -> None:
         chain = Chain.from_parameters(self.params)

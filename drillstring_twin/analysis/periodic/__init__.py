@@ -1,0 +1,61 @@
+"""Periodic orbits of the hybrid drill string (stick-slip cycles and torsional oscillations):
+the public names of the modules below, in one place.
+
+A periodic orbit is a sequence of (mode, event) segments, as in COCO's hybrid toolbox.
+:mod:`.segments` integrates and records segments, :mod:`.shooting` states the shooting
+problems, :mod:`.branches` seeds and continues branches of orbits, and :mod:`.limits`
+finds the stable stick-slip window (F2, GR-SL).
+"""
+
+from .branches import (
+    Seed,
+    grazing_seed,
+    hopf_seed,
+    orbit_continuation_options,
+    simulation_seed,
+    stick_slip_branch,
+    torsional_branch,
+)
+from .limits import (
+    StickSlipLimits,
+    grazing_point,
+    stable_fold,
+    stick_slip_limits,
+    stick_slip_limits_path,
+)
+from .segments import (
+    OrbitError,
+    OrbitOptions,
+    OrbitSegment,
+    PeriodicOrbit,
+    SlipSegment,
+    StickFlow,
+    slip_segment,
+)
+from .shooting import CommandPath, StickSlipProblem, SweepParameter, TorsionalProblem
+
+__all__ = [
+    "CommandPath",
+    "OrbitError",
+    "OrbitOptions",
+    "OrbitSegment",
+    "PeriodicOrbit",
+    "Seed",
+    "SlipSegment",
+    "StickFlow",
+    "StickSlipLimits",
+    "StickSlipProblem",
+    "SweepParameter",
+    "TorsionalProblem",
+    "grazing_point",
+    "grazing_seed",
+    "hopf_seed",
+    "orbit_continuation_options",
+    "simulation_seed",
+    "slip_segment",
+    "stable_fold",
+    "stick_slip_branch",
+    "stick_slip_limits",
+    "stick_slip_limits_path",
+    "torsional_branch",
+]

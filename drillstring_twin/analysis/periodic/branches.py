@@ -1,0 +1,200 @@
+"""Starting and continuing branches of periodic orbits: seeds at the Hopf point, at a
+grazing orbit or from a simulated cycle, and the torsional and stick-slip continuations
+(which detect folds of cycles F, torus TR and period-doubling PD points).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ...model import (
+    DEFAULT_STEP,
+    DrillString,
+    EventKind,
+    HybridState,
+    Mode,
+    Stepper,
+    equilibrium_branch,
+    rotating_state,
+    sticking_state,
+)
+from ...model.layout import StateLayout
+from ..continuation import (
+    Branch,
+    BranchPoint,
+    ContinuationOptions,
+    Progress,
+    PseudoArclength,
+    continuation,
+)
+from .segments import OrbitError, OrbitOptions, StickFlow
+from .shooting import CommandPath, StickSlipProblem, TorsionalProblem
+
+FloatArray = NDArray[np.float64]
+
+
+# -- seeds ----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Seed:
+    """A start for a continuation: the unknowns, the parameter and the direction to go."""
+
+    u: FloatArray
+    p: float
+    direction: FloatArray
+
+
+def hopf_seed(
+    system: DrillString,
+    path: CommandPath,
+    bounds: tuple[float, float],
+    options: OrbitOptions | None = None,
+    amplitude: float = 0.05,
+) -> Seed:
+    """Small torsional oscillation near the Hopf point (from its eigenvector), converged
+    with its bit-speed amplitude fixed, pointing towards growing amplitude."""
+    branch = equilibrium_branch(system, path.vary, path.fixed, bounds)
+    hopf = [s for s in branch.special_points if s.type == "H"]
+    if not hopf:
+        fixed_name = "ups" if path.vary == "eps" else "eps"
+        raise OrbitError(
+            f"no Hopf point for {path.vary} in {bounds} at {fixed_name} = {path.fixed:g}"
+        )
+    h = hopf[0]
+    q = system.friction_slope(h.speed, h.point.eps)
+    eigenvalues, vectors = np.linalg.eig(system.slip_matrix(q))
+    index = int(np.argmax(np.where(eigenvalues.imag > 1e-9, eigenvalues.real, -np.inf)))
+    omega = float(eigenvalues[index].imag)
+    v = vectors[:, index]
+    bit = system.layout.bit_speed
+    # phase at the minimum of the bit speed: Re(v_b c) = -|v_b|
+    direction = np.real(v * (-np.conj(v[bit]) / abs(v[bit]))) / abs(v[bit])
+    m = direction.size
+    center = system.reduced(rotating_state(system, h.speed, h.point.ups).y)
+    problem = TorsionalProblem(system, path, options)
+    radius = amplitude * max(1.0, h.speed)
+    z = np.concatenate([center + radius * direction, [2.0 * math.pi / omega, h.value]])
+    for _ in range(20):
+        lin = problem.linearise(z[: m + 1], float(z[-1]))
+        residual = np.append(lin.residual, z[bit] - (h.speed - radius))
+        if np.max(np.abs(residual)) < 1e-10:
+            start_direction = np.concatenate([direction, [0.0, 0.0]])
+            return Seed(z[: m + 1].copy(), float(z[-1]), start_direction)
+        amplitude_row = np.zeros(m + 2)
+        amplitude_row[bit] = 1.0
+        matrix = np.vstack([np.column_stack([lin.jacobian, lin.param_derivative]), amplitude_row])
+        z = z + np.linalg.solve(matrix, -residual)
+    raise OrbitError(f"the small torsional orbit near H ({path.vary} = {h.value:.6g}) diverged")
+
+
+def grazing_seed(torsional: BranchPoint, layout: StateLayout) -> Seed:
+    """The stick-slip start at a grazing torsional orbit: its section point is on the
+    break-away section, ``T1`` = its period, ``T2 = 0``; direction: growing stick time."""
+    m, k = layout.reduced_size, layout.stick_size
+    x0 = torsional.state[:m]
+    period = float(torsional.state[m])
+    u = np.concatenate([layout.stick_part(x0), [period, 0.0]])
+    direction = np.zeros(u.size + 1)  # in (u, p)
+    direction[k] = -1.0
+    direction[k + 1] = 1.0
+    return Seed(u, torsional.param, direction)
+
+
+def simulation_seed(
+    system: DrillString,
+    path: CommandPath,
+    value: float,
+    initial: HybridState | None = None,
+    transient: float = 60.0,
+) -> Seed | None:
+    """A stick-slip cycle reached by simulation (from rest unless ``initial`` is given) at
+    ``value`` of the swept command, or None when the run does not settle on stick-slip."""
+    point = path.point(value)
+    start = initial if initial is not None else sticking_state(system, 0.0)
+    stepper = Stepper(system, start, max_step=DEFAULT_STEP)
+    stepper.advance(transient, point)
+    for _ in range(5000):
+        if stepper.state.mode == Mode.STICK:
+            break
+        stepper.advance(0.01, point)
+    else:
+        return None
+    layout = system.layout
+    stick = StickFlow(system)
+    wait = stick.break_away_time(
+        layout.stick_part(system.reduced(stepper.state.y)), point.ups,
+        system.params.mu_sb * point.eps,
+    )
+    if wait is None:
+        return None  # permanent sticking
+    if wait > 0.0:
+        stepper.advance(wait, point)
+    section = system.reduced(stepper.state.y).copy()
+    t_section = stepper.state.time
+    events: list[tuple[float, EventKind]] = []
+    while len(events) < 2 and stepper.state.time - t_section < 200.0:
+        for event in stepper.advance(0.05, point):
+            if event.time - t_section > 1e-9:
+                events.append((event.time - t_section, event.kind))
+    if [kind for _, kind in events[:2]] != [EventKind.STOP, EventKind.BREAKAWAY_FORWARD]:
+        return None
+    t_slip, t_end = events[0][0], events[1][0]
+    u = np.concatenate([layout.stick_part(section), [t_slip, t_end - t_slip]])
+    direction = np.zeros(u.size + 1)  # in (u, p): along the swept command
+    direction[-1] = 1.0
+    return Seed(u, value, direction)
+
+
+# -- branches ---------------------------------------------------------------------------------
+def orbit_continuation_options(
+    bounds: tuple[float, float], **changes: float
+) -> ContinuationOptions:
+    """Default continuation options for periodic orbits within ``bounds``."""
+    low, high = sorted(bounds)
+    settings: dict[str, float] = {
+        "ds": 0.2, "ds_min": 1e-6, "ds_max": 1.5, "max_steps": 600, "param_min": low,
+        "param_max": high, "newton_tol": 1e-9, "refine_tol": 1e-9,
+    }
+    settings.update(changes)
+    return ContinuationOptions(**settings)  # type: ignore[arg-type]
+
+
+def torsional_branch(
+    system: DrillString,
+    path: CommandPath,
+    bounds: tuple[float, float],
+    options: ContinuationOptions | None = None,
+    orbit_options: OrbitOptions | None = None,
+    progress: Progress | None = None,
+) -> tuple[Branch, TorsionalProblem]:
+    """Torsional oscillations from the Hopf point until they graze ``w_b = 0`` (GR-SL)."""
+    problem = TorsionalProblem(system, path, orbit_options)
+    seed = hopf_seed(system, path, bounds, orbit_options)
+    branch = continuation(
+        problem, seed.u, seed.p, PseudoArclength(), options or orbit_continuation_options(bounds),
+        direction=seed.direction, name="torsional", progress=progress,
+    )
+    return branch, problem
+
+
+def stick_slip_branch(
+    system: DrillString,
+    path: CommandPath,
+    bounds: tuple[float, float],
+    seed: Seed,
+    options: ContinuationOptions | None = None,
+    orbit_options: OrbitOptions | None = None,
+    progress: Progress | None = None,
+    until: Callable[[Branch], bool] | None = None,
+) -> tuple[Branch, StickSlipProblem]:
+    """Stick-slip cycles continued from ``seed`` (a grazing orbit or a simulated cycle)."""
+    problem = StickSlipProblem(system, path, orbit_options)
+    branch = continuation(
+        problem, seed.u, seed.p, PseudoArclength(), options or orbit_continuation_options(bounds),
+        direction=seed.direction, name="stick_slip", progress=progress, until=until,
+    )
+    return branch, problem

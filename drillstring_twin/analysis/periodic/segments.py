@@ -1,0 +1,254 @@
+"""Segments of hybrid orbits: the slip flow with its sensitivities, the exact stick flow,
+saltation matrices and Floquet multipliers on a section, and the orbit record.
+
+The slip segment (eq. (5)) is integrated with its variational equations
+(:mod:`drillstring_twin.model.variational`); the stick flow (eq. (7)) is linear and solved
+exactly by modal decomposition (``expm`` as a fallback), including the first time the
+reaction torque of eq. (8) reaches break-away. Stability comes from the monodromy matrix
+built from the segment matrices and the saltation matrix of every mode switch, projected
+along the flow onto the section (which removes the trivial multiplier).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.linalg import expm
+from scipy.optimize import brentq
+
+from ...model import (
+    DEFAULT_STEP,
+    DrillString,
+    EventKind,
+    HybridState,
+    Mode,
+    OperatingPoint,
+)
+from ...model import variational as var
+
+FloatArray = NDArray[np.float64]
+ComplexArray = NDArray[np.complex128]
+
+
+class OrbitError(RuntimeError):
+    """No periodic orbit could be found or started (the message says where and why)."""
+
+
+@dataclass(frozen=True)
+class OrbitOptions:
+    """Numerical settings of the orbit computations."""
+
+    max_step: float = DEFAULT_STEP  # slip-segment integration step (equal steps per segment)
+    stick_samples: int = 96  # samples of the exact stick solution for admissibility checks
+
+
+# -- segments ---------------------------------------------------------------------------
+class SlipSegment(NamedTuple):
+    """A forward-slip segment with its sensitivities (reduced state: twists, speeds)."""
+
+    end: FloatArray  # reduced state after the segment
+    sensitivity: FloatArray  # dx(T)/dx(0)
+    param_sensitivity: FloatArray  # dx(T)/d(swept command)
+    angle: float  # bit angle gained (integral of w_b)
+    interior_minimum: float  # lowest interior local minimum of w_b (inf if none)
+
+
+def slip_segment(
+    system: DrillString, x0: FloatArray, duration: float, point: OperatingPoint, param: int,
+    max_step: float,
+) -> SlipSegment:
+    """Forward slip over ``duration`` from the reduced state ``x0``, with sensitivities."""
+    if not math.isfinite(duration) or duration <= 0.0 or duration > 1e4:
+        raise ValueError(f"slip duration {duration} is not a positive finite time")
+    m = x0.size
+    y = system.layout.kernel_state(x0)
+    tangents = np.zeros((m + 1, m))
+    tangents[:m, :m] = np.eye(m)
+    n_steps = max(1, math.ceil(duration / max_step))
+    minimum, _ = var.slip_flow(
+        y, duration, n_steps, param, point.ups, point.eps, system.kernel, tangents
+    )
+    if not np.all(np.isfinite(y)):
+        raise ArithmeticError("the slip segment diverged")
+    return SlipSegment(
+        system.reduced(y).copy(), tangents[:m].T.copy(), tangents[m].copy(),
+        float(system.bit_angle(y)), float(minimum),
+    )
+
+
+def slip_field(system: DrillString, x: FloatArray, point: OperatingPoint) -> FloatArray:
+    """Reduced forward-slip vector field of eq. (5)."""
+    y = system.layout.kernel_state(x)
+    return system.reduced(system.vector_field(y, Mode.SLIP_FORWARD, point))
+
+
+def stick_field(system: DrillString, x: FloatArray, point: OperatingPoint) -> FloatArray:
+    """Reduced stick vector field of eq. (7) (the bit speed stays 0)."""
+    y = system.layout.kernel_state(x)
+    return system.reduced(system.vector_field(y, Mode.STICK, point))
+
+
+class StickFlow:
+    """Exact solution of the linear stick flow (eq. (7)) in the reduced state without the bit
+    speed: ``z(t) = z* + expm(A t) (z(0) - z*)`` with ``z*`` the sticking equilibrium."""
+
+    def __init__(self, system: DrillString) -> None:
+        self.matrix = system.stick_matrix()
+        eigenvalues, modes = np.linalg.eig(self.matrix)
+        self.eigenvalues = eigenvalues
+        self.modes = modes
+        self.inverse_modes = np.linalg.inv(modes)
+        self._modal = bool(np.linalg.cond(modes) < 1e6)
+        layout = system.layout
+        # tau_r = zeta_b w_r + beta_b (theta_r - theta_b) in stick (eq. (8)): w_b = 0
+        self.reaction_row = layout.stick_part(system.reaction_gradient())
+        self.unit_equilibrium = np.zeros(layout.stick_size)
+        self.unit_equilibrium[layout.twist_slice] = 1.0 / system.chain.link_stiffness
+        self._reaction_modes = self.reaction_row @ modes
+
+    def equilibrium(self, ups: float) -> FloatArray:
+        """The sticking equilibrium ``x_bs`` (twists ``ups / beta``, speeds 0)."""
+        return ups * self.unit_equilibrium
+
+    def propagator(self, duration: float) -> FloatArray:
+        """``expm(A t)``, from the modal decomposition (``scipy.linalg.expm`` when the modes
+        are ill-conditioned)."""
+        if self._modal:
+            scaled = self.modes * np.exp(self.eigenvalues * duration)
+            return np.real(scaled @ self.inverse_modes)
+        return np.asarray(expm(self.matrix * duration))
+
+    def flow(self, z: FloatArray, duration: float, ups: float) -> tuple[FloatArray, FloatArray]:
+        """State after ``duration`` of stick and the propagator."""
+        propagator = self.propagator(duration)
+        rest = self.equilibrium(ups)
+        return rest + propagator @ (z - rest), propagator
+
+    def reaction(self, z: FloatArray, times: FloatArray, ups: float) -> FloatArray:
+        """``tau_r`` (eq. (8)) at ``times`` of the stick flow from ``z``."""
+        amplitudes = self.inverse_modes @ (z - self.equilibrium(ups))
+        level = float(self.reaction_row @ self.equilibrium(ups))
+        modal = np.exp(np.outer(times, self.eigenvalues)) @ (self._reaction_modes * amplitudes)
+        return np.asarray(level + np.real(modal), dtype=np.float64)
+
+    def break_away_time(
+        self, z: FloatArray, ups: float, break_away: float, horizon: float = 100.0
+    ) -> float | None:
+        """First time the reaction torque reaches ``break_away`` (None: not before
+        ``horizon``; the stick flow then settles below it or takes longer)."""
+        times = np.linspace(0.0, horizon, 20001)
+        above = np.nonzero(self.reaction(z, times, ups) >= break_away)[0]
+        if above.size == 0:
+            return None
+        if above[0] == 0:
+            return 0.0
+        return float(
+            brentq(
+                lambda t: float(self.reaction(z, np.array([t]), ups)[0]) - break_away,
+                times[above[0] - 1], times[above[0]], xtol=1e-14,
+            )
+        )
+
+    def reaction_extremes(
+        self, z: FloatArray, duration: float, ups: float, samples: int = 96
+    ) -> tuple[float, float]:
+        """Largest interior local maximum and smallest interior local minimum of ``tau_r`` over
+        ``(0, duration)`` (``-inf``/``inf`` when there is none), from the modal solution at
+        ``samples`` points refined by a parabola through the neighbours of each extremum."""
+        if duration <= 0.0:
+            return -math.inf, math.inf
+        times = np.linspace(0.0, duration, samples + 1)
+
+        def reaction(t: FloatArray) -> FloatArray:
+            return self.reaction(z, t, ups)
+
+        values = reaction(times)
+        highest, lowest = -math.inf, math.inf
+        for i in range(1, samples):
+            left, middle, right = values[i - 1], values[i], values[i + 1]
+            for sign in (1.0, -1.0):
+                if sign * middle >= sign * left and sign * middle >= sign * right:
+                    # parabola through the three samples, then its vertex on the exact curve
+                    curvature = left - 2.0 * middle + right
+                    shift = 0.0 if curvature == 0.0 else 0.5 * (left - right) / curvature
+                    t = times[i] + float(np.clip(shift, -1.0, 1.0)) * (times[1] - times[0])
+                    value = float(reaction(np.array([t]))[0])
+                    if sign > 0:
+                        highest = max(highest, value, float(middle))
+                    else:
+                        lowest = min(lowest, value, float(middle))
+        return highest, lowest
+
+
+def saltation_matrix(
+    f_before: FloatArray, f_after: FloatArray, event_gradient: FloatArray, reset: FloatArray
+) -> FloatArray:
+    """Saltation matrix ``R + (f+ - R f-) h_x / (h_x f-)`` of a mode switch with event
+    gradient ``h_x`` and reset Jacobian ``R``."""
+    jump = f_after - reset @ f_before
+    if not np.any(jump):
+        return reset  # continuous field across the switch (e.g. the stop): no correction
+    rate = float(event_gradient @ f_before)
+    if rate == 0.0:
+        raise ArithmeticError("the event is tangential: the saltation matrix is undefined")
+    return reset + np.outer(jump, event_gradient) / rate
+
+
+def section_multipliers(
+    monodromy: FloatArray, flow: FloatArray, section_gradient: FloatArray, n_zero: int
+) -> ComplexArray:
+    """Nontrivial Floquet multipliers: eigenvalues of the monodromy projected along the flow
+    onto the section, without the ``n_zero`` structural zeros, by decreasing modulus."""
+    projector = np.eye(flow.size) - np.outer(flow, section_gradient) / float(
+        section_gradient @ flow
+    )
+    values = np.linalg.eigvals(projector @ monodromy).astype(complex)
+    order = np.argsort(-np.abs(values))
+    return values[order[: values.size - n_zero]]
+
+
+# -- the orbit record -----------------------------------------------------------------------
+@dataclass(frozen=True)
+class OrbitSegment:
+    """One segment of a hybrid orbit: ``mode`` for ``duration`` from the reduced state
+    ``start``, ended by ``end_event`` (``None``: the orbit closes on its section)."""
+
+    mode: Mode
+    duration: float
+    start: FloatArray
+    end_event: EventKind | None
+
+
+@dataclass(frozen=True)
+class PeriodicOrbit:
+    """A periodic orbit as (mode, event) segments, with its Floquet multipliers."""
+
+    kind: Literal["stick_slip", "torsional"]
+    point: OperatingPoint
+    segments: tuple[OrbitSegment, ...]
+    monodromy: FloatArray  # at the section state, in the reduced state (twists, speeds)
+    multipliers: ComplexArray  # nontrivial, by decreasing modulus
+    measure: float  # eq. (9): mean bit speed over the period
+
+    @property
+    def period(self) -> float:
+        """Sum of the segment durations."""
+        return float(sum(segment.duration for segment in self.segments))
+
+    @property
+    def section_state(self) -> FloatArray:
+        """Reduced state where the orbit starts (its section point)."""
+        return self.segments[0].start
+
+    @property
+    def stable(self) -> bool:
+        """All nontrivial multipliers inside the unit circle."""
+        return bool(np.all(np.abs(self.multipliers) < 1.0))
+
+    def hybrid_state(self, system: DrillString) -> HybridState:
+        """The section point as a kernel state (zero bit angle and work integrals)."""
+        return HybridState(system.layout.kernel_state(self.section_state), self.segments[0].mode)
