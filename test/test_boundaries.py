@@ -28,13 +28,16 @@ from drillstring_twin.analysis.boundaries import (
     compute_boundaries,
     interpolate_boundaries,
     region_at,
+    region_grid,
     rotation_branch_torque,
 )
+from drillstring_twin.analysis.boundary_plot import REGION_COLOURS
 from drillstring_twin.model import (
     DrillString,
     ModelParameters,
     OperatingPoint,
     ParameterError,
+    Regime,
     equilibria,
     equilibrium_branch,
     hopf_friction_slope,
@@ -381,3 +384,140 @@ def test_interpolation_error_against_a_directly_computed_file(
     measured = interpolation_error(estimate, shipped[10])
     assert bound is not None and np.isfinite(measured)
     assert measured <= bound
+
+
+# -- one set of region rules for a point and for a grid -----------------------------------
+def test_region_grid_agrees_with_the_region_of_every_point(
+    stick_slip_boundaries: Boundaries,
+) -> None:
+    b = stick_slip_boundaries
+    assert b.stick_slip is not None
+    failed = replace(b.stick_slip, status=(SAMPLE_FAILED, *b.stick_slip.status[1:]))
+    broken = replace(b, stick_slip=failed)  # the columns next to the failed sample: unknown
+    names = list(REGION_COLOURS)
+    eps = np.linspace(*b.eps_range, 41)
+    ups = np.linspace(0.0, 1.1 * b.params.mu_sb * b.eps_range[1], 37)
+    for boundaries in (b, broken):
+        codes = region_grid(boundaries, eps, ups)
+        for j, e in enumerate(eps):
+            for i, u in enumerate(ups):
+                try:
+                    expected = boundaries.region(float(e), float(u)).name
+                except BoundaryCoverageError:
+                    expected = "unknown"
+                assert names[codes[i, j]] == expected, (e, u)
+    assert "unknown" in {names[c] for c in region_grid(broken, eps, ups).ravel()}
+    assert len({names[c] for c in region_grid(b, eps, ups).ravel()}) >= 4
+
+
+def test_attractors_are_the_models_regime_labels(stick_slip_boundaries: Boundaries) -> None:
+    b = stick_slip_boundaries
+    inside = 0.5 * (b.curve_torque("F2", 350.0) + b.curve_torque("GR-SL", 350.0))
+    region = b.region(350.0, inside)
+    assert region.name == "tristable"
+    assert all(isinstance(a, Regime) for a in region.attractors)
+    assert region.attractors == {Regime.BIT_STICKING, Regime.CONSTANT_ROTATION, Regime.STICK_SLIP}
+    assert json.dumps(sorted(region.attractors)) == (
+        '["bit_sticking", "constant_rotation", "stick_slip"]'
+    )
+
+
+# -- damaged files: always a BoundaryFileError naming the file and the field --------------
+def _small_file(tmp_path: Path) -> Path:
+    """A closed-form file with a synthetic stick-slip sample of every stored status."""
+    options = BoundaryOptions(closed_form_samples=6, with_stick_slip=False)
+    base = compute_boundaries(ModelParameters(n_pipes=2), (150.0, 400.0), options)
+    eps = np.linspace(150.0, 400.0, 4)
+    samples = StickSlipSamples(
+        eps, np.array([120.0, math.nan, math.nan, 250.0]),
+        np.array([140.0, math.nan, math.nan, 300.0]),
+        (SAMPLE_OK, SAMPLE_ABSENT, SAMPLE_FAILED, SAMPLE_OK), ("", "none", "boom", ""), "synthetic",
+    )
+    return bf.write_boundaries(replace(base, stick_slip=samples), tmp_path / "small.json")
+
+
+def _set_parameter(document: dict[str, Any], key: str, value: Any) -> None:
+    """Change one model parameter and its hash consistently."""
+    document["model_parameters"][key] = value
+    document["model_parameters_sha256"] = bf.sha256_of(document["model_parameters"])
+
+
+@pytest.mark.parametrize(("change", "field", "message"), [
+    (lambda d: d.pop("eps_range"), "eps_range", "missing"),
+    (lambda d: d.__setitem__("n_pipes", "2"), "n_pipes", "integer"),
+    (lambda d: d.__setitem__("n_pipes", 10**6), "n_pipes", "integer in"),
+    (lambda d: d["curves"]["F2"]["status"].__setitem__(0, 7), "curves.F2.status[0]", "text"),
+    (lambda d: d["curves"]["H"].pop("wob_n"), "curves.H.wob_n", "missing"),
+    (lambda d: d["curves"]["BEB"]["eps"].__setitem__(1, "x"), "curves.BEB.eps[1]", "finite"),
+    (lambda d: d["curves"]["BEB"]["eps"].__setitem__(1, 10**400), "curves.BEB.eps[1]", "finite"),
+    (lambda d: d["si_scale"].__setitem__("bit_radius_m", -1.0), "si_scale", "SI scale"),
+    (lambda d: _set_parameter(d, "mu_sb", [1]), "model_parameters.mu_sb", "finite"),
+    (lambda d: _set_parameter(d, "mu_sb", 0.0), "model_parameters", "invalid parameters"),
+    (lambda d: d["provenance"].__setitem__("interrupted", "no"), "provenance.interrupted",
+     "true or false"),
+    (lambda d: d["provenance"]["computation_time_s"].__setitem__("x", None),
+     "provenance.computation_time_s.x", "finite"),
+    (lambda d: d.__setitem__("interpolation", {"from_pipes": [1]}), "interpolation.from_pipes",
+     "2 entries"),
+    (lambda d: d.__setitem__("stick_slip_search_fractions", [1.2, 0.6]),
+     "stick_slip_search_fractions", "0 < a < b"),
+    (lambda d: d.__setitem__("curves", []), "curves", "object"),
+])
+def test_damaged_values_name_the_field(
+    tmp_path: Path, change: Any, field: str, message: str
+) -> None:
+    path = _small_file(tmp_path)
+    _rewrite(path, change, rehash=True)
+    with pytest.raises(bf.BoundaryFileCorruptError, match=message) as caught:
+        bf.read_boundaries(path)
+    assert caught.value.field == field
+    assert caught.value.path == str(path) and str(path) in str(caught.value)
+
+
+def test_nan_in_a_file_names_its_field(tmp_path: Path) -> None:
+    path = _small_file(tmp_path)
+    path.write_text(path.read_text().replace('"hopf": ', '"hopf": NaN, "was": ', 1))
+    with pytest.raises(bf.BoundaryFileCorruptError, match="cannot be hashed") as caught:
+        bf.read_boundaries(path)
+    assert caught.value.field == "friction_slopes.hopf"
+
+
+def _leaf_paths(value: Any, path: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
+    """Every object key and the first element of every list, recursively."""
+    found = [path] if path else []
+    if isinstance(value, dict):
+        for key, child in value.items():
+            found += _leaf_paths(child, (*path, key))
+    elif isinstance(value, list) and value:
+        found += _leaf_paths(value[0], (*path, 0))
+    return found
+
+
+def test_no_damage_lets_an_internal_exception_escape(tmp_path: Path) -> None:
+    """Every field, replaced by values of the wrong kind (and the hash made to fit), and
+    the file cut at many places: the reader raises a BoundaryFileError or reads a file."""
+    path = _small_file(tmp_path)
+    original = json.loads(path.read_text())
+    text = path.read_text()
+    rejected = 0
+    for place in (*_leaf_paths(original), ("version",), ("content_sha256",)):
+        for bad in (None, "x", True, -1, 10**400, 1e300, [], {}, [1, 2]):
+            document = json.loads(text)
+            parent = document
+            for key in place[:-1]:
+                parent = parent[key]
+            parent[place[-1]] = bad
+            if place != ("content_sha256",):
+                document.pop("content_sha256")
+                document["content_sha256"] = bf.sha256_of(document)
+            path.write_text(json.dumps(document))
+            try:
+                bf.read_boundaries(path)
+            except bf.BoundaryFileError as error:
+                assert str(path) in str(error)
+                rejected += 1
+    assert rejected > 100
+    for cut in range(0, len(text), max(1, len(text) // 97)):
+        path.write_text(text[:cut])
+        with pytest.raises(bf.BoundaryFileError):
+            bf.read_boundaries(path)

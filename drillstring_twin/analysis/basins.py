@@ -386,7 +386,9 @@ def compute_basins(
                 progress(done, flat.size, f"chunk {index + 1} of {len(tasks)}")
     except KeyboardInterrupt:
         interrupted = True
-    markers = {STICKING: (0.0, 1.0)} if sticking_exists(system, point) else {}
+    markers: dict[str, tuple[float, float]] = (
+        {STICKING: (0.0, 1.0)} if sticking_exists(system, point) else {}
+    )
     rotation = stable_rotation(system, point)
     if rotation is not None:
         markers[ROTATION] = slice_coordinates(system, rotation.state, point.ups)

@@ -1,4 +1,4 @@
-"""The boundary file: a documented, versioned JSON form of :class:`~.boundaries.Boundaries`.
+"""The boundary file: a documented, versioned JSON form of :class:`~.boundary_model.Boundaries`.
 
 Format ``drillstring_twin.stability_boundaries``, version 1. One file per pipe count. All
 model quantities are nondimensional (eq. (3)); ``*_nm`` / ``wob_n`` arrays are SI copies
@@ -36,10 +36,14 @@ Canonical JSON: ``json.dumps(value, sort_keys=True, separators=(",", ":"),
 ensure_ascii=True, allow_nan=False)`` (Python's shortest round-trip float repr).
 
 :func:`read_boundaries` checks the format and version, the content and parameter hashes,
-that every array is well formed, that the closed-form curves and ``q_H`` match what this
-package computes from the recorded parameters, and (when given) that the parameters equal
-the caller's ``ModelParameters``; each failure raises a :class:`BoundaryFileError` subclass
-with a message naming the file and the problem.
+that every value has its type (numbers finite, ``n_pipes`` at most :data:`MAX_PIPES`) and
+every array is well formed, that the closed-form curves and ``q_H`` match what this package
+computes from the recorded parameters, and (when given) that the parameters equal the
+caller's ``ModelParameters``. Every failure, whatever the damage (missing or unreadable
+file, truncated JSON, NaN, wrong types, missing keys, another version, hash mismatch), raises
+a :class:`BoundaryFileError` subclass whose ``path`` names the file, ``field`` the field
+(dotted, e.g. ``curves.F2.status``; empty for the file as a whole) and ``problem`` what is
+wrong; no other exception escapes.
 """
 
 from __future__ import annotations
@@ -56,44 +60,32 @@ from typing import Any
 import numpy as np
 
 from ..model import DrillString, ModelParameters, ParameterError, SIScale, hopf_friction_slope
-from .boundaries import (
-    CLOSED_FORM_CURVES,
+from . import boundary_records as records
+from .boundary_closed_form import CLOSED_FORM_CURVES
+from .boundary_model import (
     CURVE_NAMES,
-    SAMPLE_ABSENT,
-    SAMPLE_OK,
-    SAMPLE_STATUSES,
     STICK_SLIP_CURVES,
     Boundaries,
     Curve,
-    Interpolation,
-    Provenance,
-    StickSlipSamples,
     closed_form_curves,
 )
+from .boundary_records import MAX_PIPES
+from .boundary_regions import REGION_RULES
+from .json_fields import FieldError, FieldReader, first_non_finite
 
 FORMAT_NAME = "drillstring_twin.stability_boundaries"
 FORMAT_VERSION = 1
 
-REGION_RULES = {
-    "bit_sticking": "ups <= BEB(eps) = mu_sb eps",
-    "constant_rotation": "ups > H(eps) (F1(eps) if q_H >= q_F1); ups > BEB(eps) where that "
-    "curve does not exist",
-    "stick_slip": "min(F2, GR-SL)(eps) < ups < max(F2, GR-SL)(eps), linear between samples",
-    "regions": "the set of attractors names the region: {rotation} monostable_rotation, "
-    "{rotation, sticking} bistable_rotation_sticking, {all three} tristable, "
-    "{stick_slip, sticking} bistable_stick_slip_sticking, {sticking} monostable_sticking, "
-    "{rotation, stick_slip} bistable_rotation_stick_slip, {stick_slip} monostable_stick_slip",
-}
-
-_RELATIVE_TOLERANCE = 1e-9
 
 
 class BoundaryFileError(ValueError):
-    """A boundary file cannot be used; ``path`` names it."""
+    """A boundary file cannot be used: ``path`` names it, ``field`` the field at fault
+    (dotted; empty for the file as a whole), ``problem`` what is wrong (naming the field)."""
 
-    def __init__(self, path: str | Path, problem: str) -> None:
+    def __init__(self, path: str | Path, problem: str, field: str = "") -> None:
         super().__init__(f"boundary file {path}: {problem}")
         self.path = str(path)
+        self.field = field
         self.problem = problem
 
 
@@ -245,99 +237,77 @@ def write_boundaries(boundaries: Boundaries, path: str | Path) -> Path:
 # ---------------------------------------------------------------------------------------
 # Reading and validation
 # ---------------------------------------------------------------------------------------
-def _field(document: dict[str, Any], key: str, kind: type | tuple[type, ...], path: Path) -> Any:
-    if key not in document:
-        raise BoundaryFileCorruptError(path, f"missing key {key!r}")
-    value = document[key]
-    if not isinstance(value, kind) or (isinstance(value, bool) and kind is not bool):
-        raise BoundaryFileCorruptError(path, f"{key!r} has the wrong type ({type(value).__name__})")
-    return value
+_INTERNAL_ERRORS = (
+    ArithmeticError, LookupError, TypeError, ValueError, AttributeError, np.linalg.LinAlgError,
+)
+"""What a model computation on damaged values may raise; the reader turns it into a
+:class:`BoundaryFileCorruptError` naming the field being read."""
 
 
-def _numbers(values: Any, what: str, path: Path, allow_null: bool) -> np.ndarray[Any, Any]:
-    if not isinstance(values, list):
-        raise BoundaryFileCorruptError(path, f"{what} is not a list")
-    out = np.empty(len(values))
-    for i, v in enumerate(values):
-        if v is None and allow_null:
-            out[i] = math.nan
-        elif isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
-            out[i] = float(v)
-        else:
-            raise BoundaryFileCorruptError(path, f"{what}[{i}] = {v!r} is not a finite number")
-    return out
+def _parse(source: Path) -> dict[str, Any]:
+    """The document of ``source`` after the format, version and content-hash checks."""
+    try:
+        text = source.read_text(encoding="utf-8")
+    except FileNotFoundError as error:
+        raise BoundaryFileMissingError(source, "no such file") from error
+    except (OSError, UnicodeDecodeError) as error:
+        raise BoundaryFileMissingError(source, f"cannot be read ({error})") from error
+    try:
+        document = json.loads(text)
+    except (ValueError, RecursionError) as error:  # JSONDecodeError is a ValueError
+        raise BoundaryFileCorruptError(source, f"not valid JSON ({error})") from error
+    if not isinstance(document, dict) or document.get("format") != FORMAT_NAME:
+        raise BoundaryFormatError(source, f"not a {FORMAT_NAME} file", "format")
+    version = document.get("version")
+    if version != FORMAT_VERSION or isinstance(version, bool):
+        raise BoundaryFormatError(
+            source, f"format version {version!r}; this package reads version {FORMAT_VERSION}",
+            "version",
+        )
+    recorded_hash = document.pop("content_sha256", None)
+    if not isinstance(recorded_hash, str):
+        raise BoundaryFileCorruptError(source, "missing content_sha256", "content_sha256")
+    try:
+        actual_hash = sha256_of(document)
+    except (ValueError, RecursionError) as error:  # NaN or infinity, or nested too deeply
+        try:
+            field = first_non_finite(document) or ""
+        except RecursionError:
+            field = ""
+        problem = f"contents cannot be hashed ({error})"
+        raise BoundaryFileCorruptError(
+            source, f"{field}: {problem}" if field else problem, field
+        ) from error
+    if actual_hash != recorded_hash:
+        raise BoundaryFileCorruptError(
+            source, "content hash mismatch: the file was modified or damaged after it was written",
+            "content_sha256",
+        )
+    return document
 
 
-def _close(a: np.ndarray[Any, Any], b: np.ndarray[Any, Any]) -> bool:
-    same_gaps = bool(np.array_equal(np.isnan(a), np.isnan(b)))
-    finite = ~np.isnan(a)
-    return same_gaps and bool(
-        np.allclose(a[finite], b[finite], rtol=_RELATIVE_TOLERANCE, atol=1e-12)
-    )
+def read_boundaries(
+    path: str | Path, expected: ModelParameters | None = None, *, match_pipes: bool = True
+) -> Boundaries:
+    """Read and validate a boundary file.
 
-
-def _curve(
-    record: Any, name: str, scale: SIScale, eps_range: tuple[float, float], path: Path
-) -> tuple[Curve, dict[str, Any]]:
-    if not isinstance(record, dict):
-        raise BoundaryFileCorruptError(path, f"curve {name} is not an object")
-    eps = _numbers(record.get("eps"), f"curves.{name}.eps", path, allow_null=False)
-    ups = _numbers(record.get("ups"), f"curves.{name}.ups", path, allow_null=True)
-    wob = _numbers(record.get("wob_n"), f"curves.{name}.wob_n", path, allow_null=False)
-    torque = _numbers(record.get("torque_nm"), f"curves.{name}.torque_nm", path, allow_null=True)
-    if not eps.size >= 2 or not eps.size == ups.size == wob.size == torque.size:
-        raise BoundaryFileCorruptError(path, f"curve {name}: arrays of unequal or too short length")
-    if np.any(np.diff(eps) <= 0.0):
-        raise BoundaryFileCorruptError(path, f"curve {name}: eps is not strictly increasing")
-    span = eps_range[1] - eps_range[0]
-    if eps[0] < eps_range[0] - 1e-9 * span or eps[-1] > eps_range[1] + 1e-9 * span:
-        raise BoundaryFileCorruptError(path, f"curve {name}: eps samples outside eps_range")
-    if not (_close(wob, eps * scale.wob_unit) and _close(torque, ups * scale.torque_unit)):
-        raise BoundaryFileCorruptError(path, f"curve {name}: SI copies disagree with si_scale")
-    method = record.get("method")
-    if not isinstance(method, str):
-        raise BoundaryFileCorruptError(path, f"curve {name}: 'method' is not text")
-    return Curve(name, eps, ups, method), record
-
-
-def _strings(values: Any, size: int, what: str, path: Path) -> tuple[str, ...]:
-    if not isinstance(values, list) or len(values) != size or not all(
-        isinstance(v, str) for v in values
-    ):
-        raise BoundaryFileCorruptError(path, f"{what} must be a list of {size} strings")
-    return tuple(values)
-
-
-def _stick_slip(
-    curves: dict[str, Any], scale: SIScale, eps_range: tuple[float, float], path: Path
-) -> StickSlipSamples | None:
-    present = [name for name in STICK_SLIP_CURVES if name in curves]
-    if not present:
-        return None
-    if len(present) == 1:
-        raise BoundaryFileCorruptError(path, f"curve {present[0]} is present without its partner")
-    (f2, f2_record), (grsl, grsl_record) = (
-        _curve(curves[name], name, scale, eps_range, path) for name in STICK_SLIP_CURVES
-    )
-    if not np.array_equal(f2.eps, grsl.eps):
-        raise BoundaryFileCorruptError(path, "F2 and GR-SL do not share their eps samples")
-    status = _strings(f2_record.get("status"), f2.eps.size, "curves.F2.status", path)
-    if _strings(grsl_record.get("status"), f2.eps.size, "curves.GR-SL.status", path) != status:
-        raise BoundaryFileCorruptError(path, "F2 and GR-SL disagree on the sample status")
-    unknown = sorted(set(status) - set(SAMPLE_STATUSES))
-    if unknown:
-        raise BoundaryFileCorruptError(path, f"unknown stick-slip sample status {unknown}")
-    for i, s in enumerate(status):
-        has_values = not (math.isnan(f2.ups[i]) or math.isnan(grsl.ups[i]))
-        if (s == SAMPLE_OK) != has_values or (s == SAMPLE_ABSENT and not (
-            math.isnan(f2.ups[i]) and math.isnan(grsl.ups[i])
-        )):
-            raise BoundaryFileCorruptError(
-                path, f"stick-slip sample {i} (eps = {f2.eps[i]:g}) has status {s!r} but "
-                "values that do not fit it"
-            )
-    messages = _strings(f2_record.get("messages"), f2.eps.size, "curves.F2.messages", path)
-    return StickSlipSamples(f2.eps, f2.ups, grsl.ups, status, messages, f2.method)
+    With ``expected``, the recorded parameters must equal it (every field; the pipe count
+    too unless ``match_pipes`` is false, as when interpolating between pipe counts).
+    Raises a :class:`BoundaryFileError` subclass on any problem, and nothing else (module
+    docstring).
+    """
+    source = Path(path)
+    document = _parse(source)
+    reader = FieldReader()
+    try:
+        return _from_document(document, reader, source, expected, match_pipes)
+    except FieldError as error:
+        raise BoundaryFileCorruptError(source, str(error), error.field) from error
+    except _INTERNAL_ERRORS as error:
+        if isinstance(error, BoundaryFileError):
+            raise
+        problem = f"{reader.field}: unusable value ({type(error).__name__}: {error})"
+        raise BoundaryFileCorruptError(source, problem, reader.field) from error
 
 
 def _differences(
@@ -350,157 +320,91 @@ def _differences(
     }
 
 
-def read_boundaries(
-    path: str | Path, expected: ModelParameters | None = None, *, match_pipes: bool = True
-) -> Boundaries:
-    """Read and validate a boundary file.
-
-    With ``expected``, the recorded parameters must equal it (every field; the pipe count
-    too unless ``match_pipes`` is false, as when interpolating between pipe counts).
-    Raises a :class:`BoundaryFileError` subclass on any problem (module docstring).
-    """
-    source = Path(path)
-    try:
-        text = source.read_text(encoding="utf-8")
-    except FileNotFoundError as error:
-        raise BoundaryFileMissingError(source, "no such file") from error
-    except (OSError, UnicodeDecodeError) as error:
-        raise BoundaryFileMissingError(source, f"cannot be read ({error})") from error
-    try:
-        document = json.loads(text)
-    except json.JSONDecodeError as error:
-        raise BoundaryFileCorruptError(source, f"not valid JSON ({error})") from error
-    if not isinstance(document, dict) or document.get("format") != FORMAT_NAME:
-        raise BoundaryFormatError(source, f"not a {FORMAT_NAME} file")
-    version = document.get("version")
-    if version != FORMAT_VERSION or isinstance(version, bool):
-        raise BoundaryFormatError(
-            source, f"format version {version!r}; this package reads version {FORMAT_VERSION}"
-        )
-    recorded_hash = document.pop("content_sha256", None)
-    if not isinstance(recorded_hash, str):
-        raise BoundaryFileCorruptError(source, "missing content_sha256")
-    try:
-        actual_hash = sha256_of(document)
-    except ValueError as error:
-        raise BoundaryFileCorruptError(source, f"contents cannot be hashed ({error})") from error
-    if actual_hash != recorded_hash:
-        raise BoundaryFileCorruptError(
-            source, "content hash mismatch: the file was modified or damaged after it was written"
-        )
-    return _from_document(document, source, expected, match_pipes)
-
-
-def _from_document(
-    document: dict[str, Any], source: Path, expected: ModelParameters | None, match_pipes: bool
-) -> Boundaries:
-    record = _field(document, "model_parameters", dict, source)
-    if sha256_of(record) != _field(document, "model_parameters_sha256", str, source):
+def _parameters(reader: FieldReader, document: dict[str, Any], source: Path) -> ModelParameters:
+    """The recorded model parameters, after their hash check."""
+    record = reader.object(reader.get(document, "model_parameters"), "model_parameters")
+    recorded_hash = reader.get(document, "model_parameters_sha256")
+    if sha256_of(record) != recorded_hash:
         raise BoundaryHashError(
-            source, "model_parameters_sha256 does not match the recorded model parameters"
+            source, "model_parameters_sha256 does not match the recorded model parameters",
+            "model_parameters_sha256",
         )
-    n_pipes = _field(document, "n_pipes", int, source)
+    n_pipes = reader.integer(reader.get(document, "n_pipes"), "n_pipes", 1, MAX_PIPES)
     expected_keys = set(parameter_record(ModelParameters()))
     if set(record) != expected_keys:
-        raise BoundaryFileCorruptError(
-            source, f"model_parameters must have exactly the keys {sorted(expected_keys)}"
-        )
+        raise FieldError("model_parameters", f"must have exactly the keys {sorted(expected_keys)}")
+    values = {
+        key: reader.number(value, f"model_parameters.{key}") for key, value in record.items()
+    }
+    reader.field = "model_parameters"
     try:
-        params = ModelParameters(n_pipes=n_pipes, **record)
-        scale_record = _field(document, "si_scale", dict, source)
-        scale = SIScale(
-            scale_record["table_inertia_kg_m2"],
-            scale_record["pipe_damping_n_m_s_per_rad"],
-            scale_record["bit_radius_m"],
+        return ModelParameters(n_pipes=n_pipes, **values)
+    except ParameterError as error:
+        raise FieldError("model_parameters", f"invalid parameters ({error})") from error
+
+
+def _check_expected(
+    source: Path, params: ModelParameters, expected: ModelParameters | None, match_pipes: bool
+) -> None:
+    if expected is None:
+        return
+    differences = _differences(params, expected)
+    if not match_pipes:
+        differences.pop("n_pipes", None)
+    if differences:
+        listed = ", ".join(f"{k}: file {a!r}, expected {b!r}" for k, (a, b) in differences.items())
+        raise BoundaryParameterMismatchError(
+            source, f"computed for other model parameters ({listed})", "model_parameters"
         )
-    except (TypeError, KeyError, ParameterError) as error:
-        raise BoundaryFileCorruptError(
-            source, f"invalid parameters or SI scale ({error})"
-        ) from error
-    if expected is not None:
-        differences = _differences(params, expected)
-        if not match_pipes:
-            differences.pop("n_pipes", None)
-        if differences:
-            listed = ", ".join(f"{k}: file {a!r}, expected {b!r}" for k, a, b in (
-                (k, *v) for k, v in differences.items()
-            ))
-            raise BoundaryParameterMismatchError(
-                source, f"computed for other model parameters ({listed})"
-            )
-    eps_values = _numbers(_field(document, "eps_range", list, source), "eps_range", source, False)
-    if eps_values.size != 2 or not 0.0 <= eps_values[0] < eps_values[1]:
-        raise BoundaryFileCorruptError(
-            source, f"eps_range {eps_values.tolist()} is not [a, b] with 0 <= a < b"
-        )
-    eps_range = (float(eps_values[0]), float(eps_values[1]))
-    slopes = _field(document, "friction_slopes", dict, source)
-    q_hopf = slopes.get("hopf")
-    if isinstance(q_hopf, bool) or not isinstance(q_hopf, (int, float)) or not math.isfinite(
-        q_hopf
-    ):
-        raise BoundaryFileCorruptError(source, "friction_slopes.hopf is not a finite number")
+
+
+def _q_hopf(
+    reader: FieldReader, document: dict[str, Any], source: Path, params: ModelParameters
+) -> float:
+    slopes = reader.object(reader.get(document, "friction_slopes"), "friction_slopes")
+    q_hopf = reader.number(reader.get(slopes, "hopf", "friction_slopes"), "friction_slopes.hopf")
     model_q = hopf_friction_slope(DrillString(params))
     if abs(model_q - q_hopf) > 1e-8 * abs(model_q):
         raise BoundaryParameterMismatchError(
             source, f"computed with another model: q_H recorded {q_hopf!r}, this package gives "
-            f"{model_q!r} for the recorded parameters"
+            f"{model_q!r} for the recorded parameters", "friction_slopes.hopf",
         )
-    curves = _field(document, "curves", dict, source)
+    return q_hopf
+
+
+def _from_document(
+    document: dict[str, Any], reader: FieldReader, source: Path,
+    expected: ModelParameters | None, match_pipes: bool,
+) -> Boundaries:
+    params = _parameters(reader, document, source)
+    scale = records.si_scale(reader, document)
+    _check_expected(source, params, expected, match_pipes)
+    eps_range = records.eps_range(reader, document)
+    q_hopf = _q_hopf(reader, document, source, params)
+    curves = reader.object(reader.get(document, "curves"), "curves")
     unknown = sorted(set(curves) - set(CURVE_NAMES))
     if unknown:
-        raise BoundaryFileCorruptError(source, f"unknown curves {unknown}")
+        raise FieldError("curves", f"unknown curves {unknown}")
     closed: dict[str, Curve] = {}
     for name in CLOSED_FORM_CURVES:
-        if name not in curves:
-            raise BoundaryFileCorruptError(source, f"curve {name} is missing")
-        curve, _ = _curve(curves[name], name, scale, eps_range, source)
+        curve, _ = records.curve(reader, reader.get(curves, name, "curves"), name, scale, eps_range)
         exact = closed_form_curves(params, q_hopf, curve.eps)[name]
-        if not _close(curve.ups, exact.ups):
-            raise BoundaryFileCorruptError(
-                source, f"curve {name} does not match its closed form for the recorded parameters"
+        if not records.close(curve.ups, exact.ups):
+            raise FieldError(
+                f"curves.{name}.ups", "does not match its closed form for the recorded parameters"
             )
         closed[name] = curve
-    stick_slip = _stick_slip(curves, scale, eps_range, source)
-    fractions = _numbers(
-        _field(document, "stick_slip_search_fractions", list, source),
-        "stick_slip_search_fractions", source, False,
-    )
-    if fractions.size != 2:
-        raise BoundaryFileCorruptError(source, "stick_slip_search_fractions is not [a, b]")
-    interpolation = _interpolation(document.get("interpolation"), source)
-    provenance = _provenance(_field(document, "provenance", dict, source), source)
+    stick_slip = records.stick_slip(reader, curves, scale, eps_range)
     boundaries = Boundaries(
-        params, eps_range, q_hopf, closed, stick_slip, scale, provenance, interpolation,
-        (float(fractions[0]), float(fractions[1])),
+        params, eps_range, q_hopf, closed, stick_slip, scale,
+        records.provenance(reader, reader.get(document, "provenance")),
+        records.interpolation(reader, reader.get(document, "interpolation")),
+        records.fractions(reader, document),
     )
-    if list(boundaries.missing_curves) != document.get("missing_curves") or (
-        boundaries.complete != document.get("complete")
+    for key, value in (
+        ("missing_curves", list(boundaries.missing_curves)), ("complete", boundaries.complete)
     ):
-        raise BoundaryFileCorruptError(source, "missing_curves/complete disagree with the curves")
+        if reader.get(document, key) != value:
+            raise FieldError(key, "missing_curves/complete disagree with the curves")
     return boundaries
 
-
-def _interpolation(record: Any, source: Path) -> Interpolation | None:
-    if record is None:
-        return None
-    try:
-        low, high = (int(n) for n in record["from_pipes"])
-        bound = record["error_bound_ups"]
-        return Interpolation(
-            (low, high), str(record["variable"]), None if bound is None else float(bound),
-            str(record["note"]),
-        )
-    except (TypeError, KeyError, ValueError) as error:
-        raise BoundaryFileCorruptError(source, f"invalid interpolation record ({error})") from error
-
-
-def _provenance(record: dict[str, Any], source: Path) -> Provenance:
-    try:
-        timing = {str(k): float(v) for k, v in record["computation_time_s"].items()}
-        return Provenance(
-            str(record["command"]), str(record["package_version"]), str(record["created_utc"]),
-            timing, str(record["executor"]), bool(record["interrupted"]),
-        )
-    except (TypeError, KeyError, ValueError, AttributeError) as error:
-        raise BoundaryFileCorruptError(source, f"invalid provenance record ({error})") from error
