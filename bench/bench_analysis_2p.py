@@ -7,10 +7,14 @@
    Fig. 8 (n = 10): cells per second and trajectory time units per second, locally and
    (``--dask``) on an in-process Dask LocalCluster on loopback, and the batch kernel's
    throughput against a plain loop over ``Stepper`` (one core, the same arithmetic).
+3. The region rules on the shipped n = 10 file: ``region_grid`` on the 300 x 300 grid of
+   the Fig. 8 picture, and ``Boundaries.region`` at single points, as calls per second and
+   as the ratio grid cell / single point (``--regions-only`` runs only this part).
 
 Prints the machine load before and after. Usage::
 
     .venv/bin/python bench/bench_analysis_2p.py [--samples 26] [--grid 40 30] [--dask] [--quick]
+        [--regions-only]
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -26,7 +31,8 @@ from drillstring_twin.analysis.basins import (
     compute_basins,
     default_slice,
 )
-from drillstring_twin.analysis.boundaries import BoundaryOptions, compute_boundaries
+from drillstring_twin.analysis.boundaries import BoundaryOptions, compute_boundaries, region_grid
+from drillstring_twin.analysis.boundary_file import read_boundaries
 from drillstring_twin.analysis.parallel import Executor
 from drillstring_twin.model import (
     DrillString,
@@ -39,6 +45,7 @@ from drillstring_twin.model import (
 )
 
 FIG8_GOAL_S = 300.0
+SHIPPED_N10 = Path(__file__).resolve().parents[1] / "config" / "boundaries" / "boundaries_n10.json"
 
 
 def _load() -> str:
@@ -60,6 +67,27 @@ def bench_fig8(samples: int) -> None:
           f"samples {statuses}; {boundaries.provenance.executor}")
     for eps, ups in ((235.0, 168.0), (300.0, 215.0), (368.0, 246.0)):
         print(f"  region at (eps {eps:g}, ups {ups:g}): {boundaries.region(eps, ups).name}")
+
+
+def bench_regions(repeats: int) -> None:
+    """``region_grid`` (the picture's grid) against ``Boundaries.region`` at single points."""
+    boundaries = read_boundaries(SHIPPED_N10, ModelParameters(n_pipes=10))
+    lo, hi = boundaries.eps_range
+    eps = np.linspace(lo, hi, 300)
+    ups = np.linspace(0.5 * lo, 0.9 * hi, 300)
+    start = time.perf_counter()
+    for _ in range(repeats):
+        codes = region_grid(boundaries, eps, ups)
+    grid_s = (time.perf_counter() - start) / repeats
+    points = [(float(e), float(u)) for e in eps[::15] for u in ups[::15]]
+    start = time.perf_counter()
+    for e, u in points:
+        boundaries.region(e, u)
+    point_s = (time.perf_counter() - start) / len(points)
+    cell_s = grid_s / codes.size
+    print(f"regions n = 10: region_grid 300 x 300 in {grid_s * 1e3:.1f} ms "
+          f"({1.0 / cell_s:.0f} cells/s); region() {1.0 / point_s:.0f} points/s; "
+          f"a grid cell costs {cell_s / point_s:.4f} of a single point")
 
 
 def bench_basins(n: int, point: OperatingPoint, grid: tuple[int, int], dask: bool) -> None:
@@ -111,8 +139,13 @@ def main() -> None:
     parser.add_argument("--grid", type=int, nargs=2, default=[40, 30])
     parser.add_argument("--dask", action="store_true", help="also time a Dask LocalCluster")
     parser.add_argument("--quick", action="store_true", help="skip the Fig. 8 curves")
+    parser.add_argument("--regions-only", action="store_true", help="only the region rules")
     args = parser.parse_args()
     print(_load())
+    bench_regions(3)
+    if args.regions_only:
+        print(_load())
+        return
     grid = (args.grid[0], args.grid[1])
     bench_kernel(1, OperatingPoint(ups=129.42, eps=182.0), 64, 50.0)
     bench_basins(1, OperatingPoint(ups=129.42, eps=182.0), grid, args.dask)
