@@ -71,7 +71,7 @@ from .boundary_model import (
 )
 from .boundary_records import MAX_PIPES
 from .boundary_regions import REGION_RULES
-from .json_fields import FieldError, FieldReader, first_non_finite
+from .json_fields import FieldError, FieldReader, first_non_finite, shown
 
 FORMAT_NAME = "drillstring_twin.stability_boundaries"
 FORMAT_VERSION = 1
@@ -261,7 +261,7 @@ def _parse(source: Path) -> dict[str, Any]:
     version = document.get("version")
     if version != FORMAT_VERSION or isinstance(version, bool):
         raise BoundaryFormatError(
-            source, f"format version {version!r}; this package reads version {FORMAT_VERSION}",
+            source, f"format version {shown(version)}; this package reads version {FORMAT_VERSION}",
             "version",
         )
     recorded_hash = document.pop("content_sha256", None)

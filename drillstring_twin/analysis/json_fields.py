@@ -17,6 +17,12 @@ class FieldError(ValueError):
         self.problem = problem
 
 
+def shown(value: Any) -> str:
+    """``repr(value)``, cut to 40 characters for an error message."""
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
 def first_non_finite(value: Any, where: str = "") -> str | None:
     """Dotted name of the first NaN or infinite number in a JSON value, or None."""
     if isinstance(value, float) and not math.isfinite(value):
@@ -75,19 +81,19 @@ class FieldReader:
     def flag(self, value: Any, field: str) -> bool:
         """``true`` or ``false``."""
         if not isinstance(value, bool):
-            raise FieldError(field, f"must be true or false, not {value!r}")
+            raise FieldError(field, f"must be true or false, not {shown(value)}")
         return value
 
     def integer(self, value: Any, field: str, least: int, most: int) -> int:
         """An integer in ``[least, most]`` (not a boolean)."""
         if isinstance(value, bool) or not isinstance(value, int) or not least <= value <= most:
-            raise FieldError(field, f"must be an integer in [{least}, {most}], not {value!r}")
+            raise FieldError(field, f"must be an integer in [{least}, {most}], not {shown(value)}")
         return value
 
     def number(self, value: Any, field: str) -> float:
         """A finite number (not a boolean)."""
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise FieldError(field, f"{value!r:.40} is not a finite number")
+            raise FieldError(field, f"{shown(value)} is not a finite number")
         try:
             number = float(value)
         except OverflowError:
