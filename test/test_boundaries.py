@@ -3,6 +3,7 @@ regions and margins, interpolation between pipe counts, and the shipped files.""
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from dataclasses import replace
@@ -32,6 +33,7 @@ from drillstring_twin.analysis.boundaries import (
     rotation_branch_torque,
 )
 from drillstring_twin.analysis.boundary_plot import REGION_COLOURS
+from drillstring_twin.analysis.boundary_regions import REGION_NAMES, AttractorMasks, region_codes
 from drillstring_twin.model import (
     DrillString,
     ModelParameters,
@@ -408,6 +410,16 @@ def test_region_grid_agrees_with_the_region_of_every_point(
                 assert names[codes[i, j]] == expected, (e, u)
     assert "unknown" in {names[c] for c in region_grid(broken, eps, ups).ravel()}
     assert len({names[c] for c in region_grid(b, eps, ups).ravel()}) >= 4
+
+
+def test_region_codes_name_every_set_of_attractors() -> None:
+    names = list(REGION_COLOURS)
+    combos = np.array(list(itertools.product((False, True), repeat=3)))  # rotation, cycle, stick
+    masks = AttractorMasks(combos[:, 0], combos[:, 1], combos[:, 2])
+    codes = region_codes(masks, names)
+    for k in range(len(combos)):
+        assert names[codes[k]] == REGION_NAMES[masks.at((k,))]
+    assert {names[c] for c in codes} == set(REGION_NAMES.values())
 
 
 def test_attractors_are_the_models_regime_labels(stick_slip_boundaries: Boundaries) -> None:
