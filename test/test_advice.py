@@ -20,11 +20,15 @@ from drillstring_twin.analysis.advice import (
     Command,
     Level,
     Selection,
+    advise,
     assess,
+    auto_apply_step,
     curve_margins,
     rate_limited,
     recommend,
+    twin_model_check,
 )
+from drillstring_twin.analysis.advice_history import ChangeHistory, format_history
 from drillstring_twin.analysis.basins import (
     BASIN_LABELS,
     UNRESOLVED,
@@ -41,6 +45,12 @@ from drillstring_twin.analysis.boundaries import (
     stick_slip_samples,
 )
 from drillstring_twin.analysis.boundary_file import write_boundaries
+from drillstring_twin.analysis.twin_inputs import (
+    UNKNOWN_TWIN_MODEL,
+    PipeCountTracker,
+    check_twin_model,
+    model_values,
+)
 from drillstring_twin.model import (
     DrillString,
     HybridState,
@@ -48,11 +58,14 @@ from drillstring_twin.model import (
     ModelParameters,
     OperatingPoint,
     SIScale,
+    disk_names,
     rotating_state,
     stable_rotation,
     sticking_state,
 )
 from drillstring_twin.model.equilibria import sticking_exists
+from drillstring_twin.model.pipes import DiskNamesError, pipe_count
+from drillstring_twin.nodes.simulator_settings import SimulatorSettings, default_values
 
 SCALE = SIScale()
 SETTINGS = AdviceSettings()
@@ -347,3 +360,145 @@ def test_selection_without_interpolation_is_exact(shipped: BoundaryLibrary) -> N
     selection: Selection = shipped.select(10)
     assert not selection.interpolated and selection.error_bound_ups is None
     assert selection.source.endswith("boundaries_n10.json")
+
+
+# -- what the advisor knows about the twin -----------------------------------------------
+def published(**overrides: float) -> dict[str, str]:
+    """What the simulator publishes in its model-parameters status, with ``overrides``."""
+    settings = SimulatorSettings.from_values(default_values() | overrides)
+    return {name: repr(value) for name, value in settings.model_values().items()}
+
+
+@pytest.mark.parametrize("n_pipes", [1, 2, 10, 200])
+def test_pipe_count_is_the_inverse_of_disk_names(n_pipes: int) -> None:
+    assert pipe_count(disk_names(n_pipes)) == n_pipes
+
+
+@pytest.mark.parametrize(("names", "reason"), [
+    (["rotary_table", "collar", "bit"], "at least 4"),
+    ([], "at least 4"),
+    (["rotary_table", "pipe_1", "bit", "collar"], "name 2 is 'bit', expected 'collar'"),
+    (["a", "b", "c", "d", "e", "f"], "name 0 is 'a', expected 'rotary_table'"),
+    (["rotary_table", "pipe_2", "collar", "bit"], "name 1 is 'pipe_2'"),
+])
+def test_pipe_count_refuses_names_that_are_no_drill_string(names: list[str], reason: str) -> (
+    None
+):
+    with pytest.raises(DiskNamesError, match=reason):
+        pipe_count(names)
+
+
+def test_twin_model_check_names_every_differing_field(shipped: BoundaryLibrary) -> None:
+    assert twin_model_check(published(), "sim", SCALE, shipped).matches
+    check = twin_model_check(published(mu_sb=0.81, n_pipes=7), "sim", SCALE, shipped)
+    assert check.known and not check.matches  # (the pipe count is not compared)
+    assert check.differences == ("mu_sb: twin 0.81, advisor 0.8, boundary files 0.8",)
+    scaled = twin_model_check(published(bit_radius=0.2), "sim", SCALE, shipped)
+    assert scaled.differences == (f"bit_radius: twin 0.2, advisor {SCALE.bit_radius!r}",)
+    broken = published()
+    del broken["beta_p"]
+    broken["gamma_p"] = "'fast'"
+    broken["new_field"] = "1.0"
+    assert check_twin_model(broken, "sim", {"advisor": model_values(ModelParameters(), SCALE)}
+                            ).differences == (
+        "beta_p: not published by the twin", "gamma_p: twin value \"'fast'\" is not a number",
+        "new_field: twin 1.0, unknown to the advisor",
+    )
+    assert UNKNOWN_TWIN_MODEL.summary() == "unknown" and not UNKNOWN_TWIN_MODEL.matches
+
+
+def _observe(tracker: PipeCountTracker, counts: list[int]) -> list[bool]:
+    return [tracker.observe(disk_names(n)) for n in counts]
+
+
+def test_pipe_count_tracker_takes_real_changes_at_once() -> None:
+    tracker = PipeCountTracker(window=5)
+    assert _observe(tracker, [1, 1, 2, 2, 3]) == [True, False, True, False, True]
+    assert tracker.pipe_count == 3 and tracker.errors() == [] and tracker.conflicts == 0
+    _observe(tracker, [3] * 5)  # a pipe removed after more than the window: no conflict
+    assert _observe(tracker, [2]) == [True] and tracker.pipe_count == 2 and not tracker.conflict
+
+
+def test_pipe_count_tracker_holds_the_count_while_names_alternate() -> None:
+    tracker = PipeCountTracker(window=5)
+    tracker.set_publishers(2)
+    assert _observe(tracker, [1, 3, 1]) == [True, True, True]
+    assert tracker.conflict == (1, 3) and tracker.conflicts == 1
+    assert "alternate between 1 and 3 pipes (2 publishers" in tracker.errors()[0]
+    assert tracker.warnings() == []  # the error says it
+    held = []
+    for n in [3, 1, 1, 3, 1, 1, 1, 1]:
+        tracker.observe(disk_names(n))
+        held.append(tracker.pipe_count)
+    assert held == [3] * 8  # no flip-flop: the count before the conflict is held
+    assert tracker.set_publishers(1)  # the second twin went
+    assert _observe(tracker, [1]) == [True]  # five 1s in a row (window)
+    assert tracker.pipe_count == 1 and tracker.conflict == () and tracker.errors() == []
+    assert tracker.conflicts == 1  # counted
+
+
+def test_pipe_count_tracker_counts_bad_names_and_publishers() -> None:
+    tracker = PipeCountTracker(window=3)
+    with pytest.raises(DiskNamesError):
+        tracker.observe(["rotary_table", "collar", "bit"])
+    assert (tracker.rejected, tracker.samples, tracker.pipe_count) == (1, 0, None)
+    assert tracker.set_publishers(2) and not tracker.set_publishers(3)
+    assert tracker.warnings() == [
+        "3 publishers on joint_states (two twins with one name?): the pipe count may come "
+        "from either"
+    ]
+    with pytest.raises(ValueError, match="at least 2"):
+        PipeCountTracker(window=1)
+
+
+def test_advise_refuses_a_twin_with_other_parameters_and_warns_while_unknown(
+    shipped: BoundaryLibrary,
+) -> None:
+    pipes = PipeCountTracker()
+    command = Command(3700.0, 27692.2)  # monostable rotation: OK when everything is known
+    waiting = advise(shipped, UNKNOWN_TWIN_MODEL, pipes, SCALE, SETTINGS, command)
+    assert waiting.level is Level.STALE and "waiting for joint_states" in waiting.message
+    pipes.observe(disk_names(1))
+    match = twin_model_check(published(), "sim: model parameters", SCALE, shipped)
+    ok = advise(shipped, match, pipes, SCALE, SETTINGS, command, "constant_rotation")
+    assert (ok.level, ok.region) == (Level.OK, "monostable_rotation")
+    unknown = advise(shipped, UNKNOWN_TWIN_MODEL, pipes, SCALE, SETTINGS, command,
+                     "constant_rotation")
+    assert (unknown.level, unknown.region) == (Level.WARN, "monostable_rotation")
+    assert "model parameters are not known yet" in unknown.message
+    other = twin_model_check(published(mu_sb=0.81), "sim: model parameters", SCALE, shipped)
+    wrong = advise(shipped, other, pipes, SCALE, SETTINGS, STICK_SLIP_POINT, "stick_slip")
+    assert wrong.level is Level.ERROR and wrong.recommendation is None
+    assert wrong.region == "unknown"  # not the advisor's model's "tristable"
+    assert "mu_sb: twin 0.81, advisor 0.8, boundary files 0.8" in wrong.message
+    assert "from sim: model parameters" in wrong.message
+    pipes.set_publishers(2)
+    shared = advise(shipped, match, pipes, SCALE, SETTINGS, command, "constant_rotation")
+    assert shared.level is Level.WARN and "2 publishers on joint_states" in shared.message
+
+
+def test_auto_apply_step_counts_at_most_two_periods() -> None:
+    start, goal = Command(3000.0, 20000.0), Command(3500.0, 20000.0)
+    assert auto_apply_step(start, goal, 0.1, 0.1, 50.0, 500.0) == Command(3005.0, 20000.0)
+    assert auto_apply_step(start, goal, 100.0, 0.1, 50.0, 500.0) == Command(3010.0, 20000.0)
+    assert auto_apply_step(start, goal, -5.0, 0.1, 50.0, 500.0) == start
+
+
+def test_change_history_is_bounded_and_counts_what_it_drops(shipped: BoundaryLibrary) -> None:
+    history = ChangeHistory(limit=4)
+    selection = shipped.select(1)
+    regimes = ["stick_slip", "constant_rotation"] * 5  # ERROR, WARN, ERROR, ... (10 changes)
+    for k, regime in enumerate(regimes):
+        advice = assess(selection, SCALE, SETTINGS, STICK_SLIP_POINT, regime)
+        assert history.observe(advice, float(k))
+        assert not history.observe(advice, float(k) + 0.5)  # no change: not recorded
+    assert (history.total, history.dropped) == (10, 6)
+    assert [c.time_s for c in history.changes] == [0.0, 1.0, 8.0, 9.0]
+    record = history.record()
+    assert (record["changes_total"], record["changes_dropped"]) == (10, 6)
+    text = format_history(history, "advisor")
+    assert "10 changes of level or region" in text
+    assert "... 6 changes dropped (bounded memory) ..." in text
+    assert text.splitlines()[-1] == "Final advisory: WARN tristable"
+    with pytest.raises(ValueError, match="at least 2"):
+        ChangeHistory(limit=1)

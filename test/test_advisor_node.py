@@ -7,6 +7,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import os
 import subprocess
 import sys
 from collections.abc import Callable, Iterator
@@ -15,7 +16,7 @@ from typing import Any
 
 import pytest
 import yaml
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -26,9 +27,16 @@ from std_msgs.msg import Float64, String
 from drillstring_twin.analysis.advice import Level
 from drillstring_twin.model import SIScale, disk_names
 from drillstring_twin.nodes.advisor import AdvisorNode
-from drillstring_twin.nodes.interface import COMMAND_QOS, LATCHED_QOS, STATE_QOS
+from drillstring_twin.nodes.interface import (
+    COMMAND_QOS,
+    DIAGNOSTICS_QOS,
+    LATCHED_QOS,
+    MODEL_STATUS_NAME,
+    STATE_QOS,
+)
 from drillstring_twin.nodes.scenario import ScenarioNode
 from drillstring_twin.nodes.simulator import SimulatorNode
+from drillstring_twin.nodes.simulator_settings import SimulatorSettings, default_values
 
 SCALE = SIScale()
 TORQUE_NM = 3191.2  # ups = 129.42
@@ -67,7 +75,10 @@ class Harness(RosHarness):
         self.torque_pub = probe.create_publisher(Float64, "cmd/surface_torque", COMMAND_QOS)
         self.wob_pub = probe.create_publisher(Float64, "cmd/wob", COMMAND_QOS)
         self.regime_pub = probe.create_publisher(String, "regime", LATCHED_QOS)
-        self.joints_pub = probe.create_publisher(JointState, "joint_states", STATE_QOS)
+        self.diagnostics_pub = probe.create_publisher(
+            DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS
+        )
+        self._joints_pub: Any = None  # created when first used: a second publisher counts
 
     def _on_advisory(self, message: DiagnosticArray) -> None:
         status = message.status[0]
@@ -90,19 +101,51 @@ class Harness(RosHarness):
 
     def advisory_after(self, action: Callable[[], None], condition: Callable[
         [dict[str, Any]], bool
-    ] = lambda a: True) -> dict[str, Any]:
-        """Do ``action``, then wait for an advisory that satisfies ``condition``."""
+    ] = lambda a: True, repeat: bool = False) -> dict[str, Any]:
+        """Do ``action`` (again every 0.1 s with ``repeat``: a volatile topic whose
+        subscription may not be matched yet), then wait for an advisory that satisfies
+        ``condition``."""
         start = len(self.advisories)
-        action()
 
         def seen() -> bool:
             return any(condition(a) for a in self.advisories[start:])
 
+        for _ in range(100 if repeat else 1):
+            action()
+            if repeat:
+                self.spin_for(0.1)
+            if seen():
+                break
         self.spin_until(seen)
         return next(a for a in self.advisories[start:] if condition(a))
 
+    @property
+    def joints_pub(self) -> Any:
+        if self._joints_pub is None:
+            self._joints_pub = self.probe.create_publisher(JointState, "joint_states", STATE_QOS)
+        return self._joints_pub
+
     def pipes(self, n_pipes: int) -> None:
         self.joints_pub.publish(JointState(name=disk_names(n_pipes)))
+
+    def pipe_count(self, n_pipes: int) -> dict[str, Any]:
+        """Publish the names of ``n_pipes`` until an advisory reports that count."""
+        return self.advisory_after(lambda: self.pipes(n_pipes),
+                                   lambda a: a["n_pipes"] == str(n_pipes), repeat=True)
+
+    def twin_model(self, **overrides: Any) -> None:
+        """Publish what a simulator with ``overrides`` publishes as its model parameters."""
+        settings = SimulatorSettings.from_values(default_values() | overrides)
+        status = DiagnosticStatus(
+            name=f"drillstring_simulator: {MODEL_STATUS_NAME}",
+            values=[KeyValue(key=k, value=repr(v)) for k, v in settings.model_values().items()],
+        )
+        self.diagnostics_pub.publish(DiagnosticArray(status=[status]))
+
+    def twin_matches(self) -> dict[str, Any]:
+        """Publish the default model parameters until the advisor says they match."""
+        return self.advisory_after(self.twin_model,
+                                   lambda a: a["twin_model_parameters"] == "match", repeat=True)
 
     def close(self) -> None:
         for node in self.nodes:
@@ -131,8 +174,9 @@ def test_advisory_follows_commands_regime_and_pipe_count(ros: Harness, shipped: 
     ros.advisor(boundaries_path=shipped)
     first = ros.advisories[-1]
     assert first["level"] is Level.STALE and "waiting for joint_states" in first["message"]
+    ros.twin_matches()
 
-    advisory = ros.advisory_after(lambda: ros.pipes(1), lambda a: a["n_pipes"] == "1")
+    advisory = ros.pipe_count(1)
     assert advisory["region"] == "tristable"  # the initial commands: Fig. 3's point
     assert advisory["coexisting_attractors"] == "constant_rotation,stick_slip,bit_sticking"
     assert advisory["level"] is Level.WARN and advisory["command_source"] == "initial parameters"
@@ -175,10 +219,10 @@ def test_advisory_follows_commands_regime_and_pipe_count(ros: Harness, shipped: 
     )
     assert advisory["region"] == "monostable_rotation"
 
-    advisory = ros.advisory_after(lambda: ros.pipes(3), lambda a: a["n_pipes"] == "3")
+    advisory = ros.pipe_count(3)
     assert advisory["interpolated"] == "true" and "between n = 2" in advisory["boundaries"]
     assert float(advisory["interpolation_error_bound_nm"]) > 0.0
-    advisory = ros.advisory_after(lambda: ros.pipes(1000), lambda a: a["n_pipes"] == "1000")
+    advisory = ros.pipe_count(1000)
     assert advisory["level"] is Level.ERROR and "no extrapolation" in advisory["message"]
 
 
@@ -186,7 +230,8 @@ def test_absurd_commands_give_an_error_and_keep_the_last_good_one(
     ros: Harness, shipped: str
 ) -> None:
     ros.advisor(boundaries_path=shipped)
-    ros.advisory_after(lambda: ros.pipes(1), lambda a: a["n_pipes"] == "1")
+    ros.twin_matches()
+    ros.pipe_count(1)
     for publisher, value, reason in (
         (ros.torque_pub, math.nan, "surface torque command nan is not finite"),
         (ros.wob_pub, math.inf, "WOB command inf is not finite"),
@@ -228,7 +273,7 @@ def test_bad_boundary_files_give_an_error_and_the_node_recovers(
     node = ros.advisor(**parameters)
     assert ros.advisories[-1]["level"] is Level.ERROR  # before the pipe count is known
     assert expected in ros.advisories[-1]["message"]
-    advisory = ros.advisory_after(lambda: ros.pipes(1), lambda a: a["n_pipes"] == "1")
+    advisory = ros.pipe_count(1)
     assert advisory["level"] is Level.ERROR and expected in advisory["message"]
     count = len(ros.advisories)
     ros.spin_until(lambda: len(ros.advisories) > count, timeout=5.0)  # the heartbeat goes on
@@ -249,8 +294,12 @@ def test_parameters_are_validated(ros: Harness, shipped: str) -> None:
     assert not read_only.successful
     inverted = node.set_parameters([Parameter("max_surface_torque_nm", value=-10.0)])[0]
     assert not inverted.successful and "must be finite and not exceed" in inverted.reason
-    assert node.set_parameters([Parameter("margin_torque_nm", value=150.0)])[0].successful
+    advisory = ros.advisory_after(
+        lambda: node.set_parameters([Parameter("margin_torque_nm", value=150.0)]),
+        lambda a: a["parameters_rejected"] == "4",
+    )
     assert node.get_parameter("margin_torque_nm").value == 150.0
+    assert advisory["level"] is Level.STALE  # still waiting for the pipe count
 
 
 def test_advisor_brings_the_twin_from_stick_slip_to_constant_rotation(
@@ -349,3 +398,147 @@ def test_main_job_prints_what_the_advisor_said(tmp_path: Path, ros_domain_id: in
     assert said[-1]["wob_n"] == pytest.approx(SCALE.wob_to_si(190.0))
     assert "Advisor (multistability_advisor):" in result.stdout
     assert "Final advisory: ERROR monostable_sticking" in result.stdout
+
+
+# -- the twin's model parameters (/diagnostics) -------------------------------------------
+def test_a_twin_with_other_model_parameters_gives_an_error_naming_them(
+    ros: Harness, shipped: str
+) -> None:
+    """The advisor on defaults, the twin on mu_sb = 0.81 (the reported bug: it said
+    'tristable, raise the surface torque to 3571.03 N m' from mu_sb = 0.8 files)."""
+    ros.advisor(boundaries_path=shipped)
+    advisory = ros.pipe_count(1)
+    assert advisory["twin_model_parameters"] == "unknown"
+    assert advisory["level"] is Level.WARN  # not silently OK: it says why
+    assert "model parameters are not known yet" in advisory["message"]
+
+    advisory = ros.advisory_after(lambda: ros.twin_model(mu_sb=0.81),
+                                  lambda a: a["level"] is Level.ERROR, repeat=True)
+    difference = "mu_sb: twin 0.81, advisor 0.8, boundary files 0.8"
+    assert difference in advisory["message"]
+    assert advisory["twin_model_parameters"] == difference
+    assert advisory["region"] == "unknown" and advisory["recommendation"] == "none"
+    assert "raise the surface torque" not in advisory["message"]
+
+    advisory = ros.twin_matches()  # the twin back on the advisor's parameters: recovered
+    assert (advisory["level"], advisory["region"]) == (Level.WARN, "tristable")
+    assert advisory["recommendation"] == "raise_torque"
+
+
+def test_a_real_simulator_on_other_parameters_is_caught_end_to_end(
+    ros: Harness, shipped: str
+) -> None:
+    simulator = SimulatorNode(context=ros.context, parameter_overrides=[
+        Parameter(k, value=v) for k, v in {
+            "n_pipes": 1, "mu_sb": 0.81, "publish_rate_hz": 20.0, "real_time_factor": 1.0,
+        }.items()
+    ])
+    ros.add(simulator)
+    simulator.start()
+    advisor = ros.advisor(boundaries_path=shipped)
+
+    def said(text: str) -> bool:
+        return advisor.advice is not None and text in advisor.advice.message
+
+    ros.spin_until(lambda: said("mu_sb: twin 0.81, advisor 0.8, boundary files 0.8"),
+                   timeout=30.0)
+    assert advisor.advice is not None and advisor.advice.level is Level.ERROR
+    assert advisor.advice.n_pipes == 1 and advisor.advice.recommendation is None
+    assert said("from drillstring_simulator: model parameters")
+    assert simulator.set_parameters([Parameter("mu_sb", value=0.8)])[0].successful
+    ros.spin_until(lambda: advisor.advice is not None and advisor.advice.region == "tristable",
+                   timeout=30.0)
+    assert not said("other model parameters")
+
+
+# -- start-up values ----------------------------------------------------------------------
+@pytest.mark.parametrize(("override", "expected"), [
+    ("boundaries_path:=", "invalid arguments"),  # an empty value: rcl refuses to parse it
+    ("boundaries_path:=''", "boundaries_path must not be empty"),
+    ("margin_torque_nm:=abc", "expecting type 'DOUBLE'"),
+    ("margin_torque_nm:=.nan", "margin_torque_nm out of range"),
+    ("history_limit:=1", "history_limit out of range"),
+    ("auto_apply:=3", "expecting type 'BOOL'"),
+])
+def test_bad_start_up_values_exit_2_with_a_message(
+    ros_domain_id: int, override: str, expected: str
+) -> None:
+    advisor = Path(sys.executable).parent / "advisor"  # the console script
+    result = subprocess.run(
+        [str(advisor), "--ros-args", "-p", override], capture_output=True, text=True,
+        timeout=120, check=False,
+        env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+                 ROS_DOMAIN_ID=str(ros_domain_id)),
+    )
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert "Traceback" not in result.stderr + result.stdout
+    assert expected in result.stderr
+
+
+# -- joint_states from two twins ----------------------------------------------------------
+def test_two_twins_on_one_joint_states_do_not_flip_the_pipe_count(
+    ros: Harness, shipped: str
+) -> None:
+    advisor = ros.advisor(boundaries_path=shipped)
+    ros.twin_matches()
+    ros.pipe_count(1)
+    other = ros.add(Node("drillstring_simulator", context=ros.context))
+    other_pub = other.create_publisher(JointState, "joint_states", STATE_QOS)
+    advisory = ros.advisory_after(lambda: None, lambda a: a["joint_states_publishers"] == "2")
+    assert advisory["level"] is Level.WARN and "2 publishers on joint_states" in advisory["message"]
+
+    def sample(publisher: Any, n_pipes: int) -> None:
+        """One joint_states sample read by the advisor (published until it is read)."""
+        before = advisor.pipes.samples
+        for _ in range(100):
+            publisher.publish(JointState(name=disk_names(n_pipes)))
+            ros.spin_for(0.06)
+            if advisor.pipes.samples > before:
+                return
+        raise AssertionError("the advisor read no joint_states sample")
+
+    sample(other_pub, 3)  # at first, a pipe count change like any other
+    start = len(ros.advisories)
+    for publisher, n_pipes in [(ros.joints_pub, 1), (other_pub, 3)] * 4:
+        sample(publisher, n_pipes)
+    ros.spin_until(lambda: any(a["level"] is Level.ERROR for a in ros.advisories[start:]))
+    after = ros.advisories[start:]
+    assert {a["n_pipes"] for a in after} == {"3"}  # held: no flip-flop
+    conflict = next(a for a in after if a["level"] is Level.ERROR)
+    assert "joint_states names alternate between 1 and 3 pipes (2 publishers" in (
+        conflict["message"]
+    )
+    assert conflict["recommendation"] == "none" and conflict["pipe_count_conflicts"] == "1"
+
+    other.destroy_publisher(other_pub)  # the second twin goes
+    ros.advisory_after(lambda: None, lambda a: a["joint_states_publishers"] == "1")
+    for _ in range(advisor.pipes.window):
+        sample(ros.joints_pub, 1)
+    advisory = ros.advisory_after(lambda: None, lambda a: a["n_pipes"] == "1")
+    assert (advisory["level"], advisory["region"]) == (Level.WARN, "tristable")
+    assert advisory["pipe_count_conflicts"] == "1"
+
+
+# -- bounded memory -----------------------------------------------------------------------
+def test_the_change_history_is_bounded_and_counts_what_it_drops(
+    ros: Harness, shipped: str, tmp_path: Path
+) -> None:
+    summary = tmp_path / "advisor_summary.json"
+    node = ros.advisor(boundaries_path=shipped, history_limit=4, summary_json=str(summary))
+    ros.twin_matches()
+    ros.pipe_count(1)
+    before = node.history.total
+    for k in range(10):
+        regime = "stick_slip" if k % 2 == 0 else "constant_rotation"
+        ros.advisory_after(lambda r=regime: ros.regime_pub.publish(String(data=r)),
+                           lambda a, r=regime: a["observed_regime"] == r)
+    assert node.history.total == before + 10  # each regime change changed the level
+    advisory = ros.advisory_after(lambda: None, lambda a: a["history_changes"] == str(
+        before + 10))
+    assert advisory["history_dropped"] == str(before + 10 - 4)
+    text = node.report()
+    assert f"... {before + 6} changes dropped (bounded memory) ..." in text
+    record = json.loads(summary.read_text())
+    assert len(record["changes"]) == 4 and record["changes_dropped"] == before + 6
+    assert record["changes"][0]["level"] == "STALE"  # the first ones are kept
+    assert record["changes"][-1]["observed_regime"] == "constant_rotation"

@@ -20,11 +20,17 @@ command in SI units (surface torque in N m, weight on bit in N), :func:`assess` 
 :class:`BoundaryLibrary` loads the boundary files of one model (a file or a directory),
 refuses those computed for other model parameters, and interpolates between pipe counts
 (:func:`.boundaries.interpolate_boundaries`) with the leave-one-out error bound.
+
+:func:`advise` is what the advisor node calls: it adds what is known about the twin
+(:mod:`.twin_inputs`: whether it runs the advice's model parameters, whether its pipe
+count can be trusted) to :func:`assess`. :func:`auto_apply_step` is one rate-limited
+step of ``auto_apply``.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from enum import IntEnum, StrEnum
 from pathlib import Path
@@ -43,6 +49,7 @@ from .boundaries import (
     interpolate_boundaries,
 )
 from .boundary_file import BoundaryFileError, read_boundaries
+from .twin_inputs import ModelCheck, PipeCountTracker, check_twin_model, model_values
 
 FloatArray = NDArray[np.float64]
 
@@ -509,3 +516,85 @@ def unavailable(
 ) -> Advice:
     """An advice that says why nothing could be assessed (ERROR, or STALE while waiting)."""
     return Advice(level, message, command, observed_regime, n_pipes, problems=problems)
+
+
+# ---------------------------------------------------------------------------------------
+# What the advisor node calls
+# ---------------------------------------------------------------------------------------
+def twin_model_check(
+    published: Mapping[str, str], source: str, scale: SIScale, library: BoundaryLibrary
+) -> ModelCheck:
+    """The twin's published model and SI-scale parameters against the advisor's own
+    (``library.params``, ``scale``) and its boundary files' (which
+    :class:`BoundaryLibrary` loads only when they equal the advisor's)."""
+    references = {"advisor": model_values(library.params, scale)}
+    if library.by_pipes:
+        first = library.by_pipes[library.pipe_counts[0]]
+        references["boundary files"] = model_values(first.params)
+    return check_twin_model(published, source, references)
+
+
+def advise(
+    library: BoundaryLibrary,
+    twin_model: ModelCheck,
+    pipes: PipeCountTracker,
+    scale: SIScale,
+    settings: AdviceSettings,
+    command: Command,
+    observed_regime: str = UNKNOWN,
+    rejected: str | None = None,
+) -> Advice:
+    """The advice at ``command`` for the twin as known: :func:`assess` for its pipe count,
+    unless it cannot be trusted.
+
+    ERROR without a region or recommendation when the twin runs other model parameters
+    (each differing field named) or its joint names alternate between pipe counts; STALE
+    until the pipe count is known. Until the twin's parameters are known, or with several
+    joint_states publishers, an OK advice is only a WARN, saying why.
+    """
+    problems = tuple(library.problems)
+    errors = list(pipes.errors())
+    if twin_model.known and twin_model.differences:
+        errors.append(
+            f"the twin runs other model parameters than the advice is for "
+            f"({'; '.join(twin_model.differences)}; from {twin_model.source}): no advice "
+            "until they match"
+        )
+    n_pipes = pipes.pipe_count
+    if n_pipes is None:
+        waiting = "waiting for joint_states to learn the pipe count"
+        return unavailable(
+            "; ".join([*problems, *errors, waiting]), command, observed_regime,
+            problems=problems, level=Level.ERROR if problems or errors else Level.STALE,
+        )
+    if errors:
+        return unavailable("; ".join([*problems, *errors]), command, observed_regime, n_pipes,
+                           problems)
+    try:
+        advice = assess(library.select(n_pipes), scale, settings, command, observed_regime,
+                        problems, rejected)
+    except (AdviceError, ValueError, ArithmeticError, RuntimeError) as error:
+        return unavailable(str(error), command, observed_regime, n_pipes, problems)
+    cautions = pipes.warnings()
+    if not twin_model.known:
+        cautions.append(
+            "the twin's model parameters are not known yet (no 'model parameters' status "
+            "on /diagnostics): the advice assumes the advisor's"
+        )
+    if not cautions:
+        return advice
+    return replace(advice, level=max(advice.level, Level.WARN),
+                   message="; ".join([advice.message, *cautions]))
+
+
+def auto_apply_step(
+    current: Command, target: Command, elapsed_s: float, period_s: float,
+    torque_rate_nm_s: float, wob_rate_n_s: float,
+) -> Command:
+    """One step of ``auto_apply`` from ``current`` towards ``target`` at the rate limits.
+
+    ``elapsed_s`` is the time since the previous step (at most two periods count: a pause
+    or a clock jump is not a licence for a larger step; a negative one counts as none).
+    """
+    dt = min(max(elapsed_s, 0.0), 2.0 * period_s)
+    return rate_limited(current, target, torque_rate_nm_s * dt, wob_rate_n_s * dt)

@@ -12,13 +12,46 @@ Pipes are added and removed at the top, right below the rotary table:
   elastic energy difference are lost. Removing is the exact inverse of adding.
 
 The bit angle, the mode and the work integrals carry over unchanged; so does the time.
+
+:func:`pipe_count` is the inverse of :func:`~.chain.disk_names`: the pipe count of a
+string from its disk (joint) names.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
+from .chain import disk_names
 from .hybrid import DrillString, HybridState
+
+
+class DiskNamesError(ValueError):
+    """Names that are not :func:`~.chain.disk_names` of any pipe count."""
+
+
+def pipe_count(names: Sequence[str]) -> int:
+    """The pipe count ``n`` with ``disk_names(n) == names``; DiskNamesError if there is none.
+
+    The names beside the pipes are the rotary table, the collar and the bit, so
+    ``n = len(names) - 3``; the names themselves are checked too (order included).
+    """
+    n_pipes = len(names) - 3
+    if n_pipes < 1:
+        raise DiskNamesError(
+            f"{len(names)} joint names {list(names)!r}: a drill string has at least 4 "
+            "(rotary_table, pipe_1, collar, bit)"
+        )
+    expected = disk_names(n_pipes)
+    if list(names) != expected:
+        wrong = next(k for k, (a, b) in enumerate(zip(names, expected, strict=True)) if a != b)
+        raise DiskNamesError(
+            f"joint names are not a drill string's: name {wrong} is {names[wrong]!r}, "
+            f"expected {expected[wrong]!r} (rotary_table, pipe_1 ... pipe_{n_pipes}, "
+            "collar, bit)"
+        )
+    return n_pipes
 
 
 def change_pipe_count(old: DrillString, state: HybridState, new: DrillString) -> HybridState:

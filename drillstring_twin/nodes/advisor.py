@@ -1,38 +1,43 @@
 """The multistability advisor node: live region, margins and a recommended command.
 
-A thin adapter around :mod:`drillstring_twin.analysis.advice`. The node
-(``multistability_advisor``) follows the commands on ``cmd/surface_torque`` and
-``cmd/wob``, the twin's ``regime`` and its pipe count (``len(joint_states.name) - 3``),
-and publishes ``advisory`` (diagnostic_msgs/DiagnosticArray, one status; keys in the
-README) on every change of command, regime or pipe count (changes arriving together, or
-faster than one per ``MIN_ADVISORY_INTERVAL_S``, are coalesced) and every second, plus the
-recommendation on ``advisor/recommended_surface_torque`` and ``advisor/recommended_wob``.
-At exit it prints the changes of its level and region (:func:`format_history`).
-With ``auto_apply`` it publishes the recommendation on the command topics itself, moving
-towards it at most at the configured rates (on the node's clock: simulated time with
-``use_sim_time``).
+A thin adapter around :mod:`drillstring_twin.analysis.advice` (:func:`~.advice.advise`):
+it converts messages to SI values, validates them and publishes what the analysis says.
+The node (``multistability_advisor``) follows the commands on ``cmd/surface_torque`` and
+``cmd/wob``, the twin's ``regime``, its pipe count (from the ``joint_states`` names,
+:func:`~drillstring_twin.model.pipes.pipe_count`; names alternating between pipe counts,
+as from two twins on one topic, hold the count and give an ERROR) and its model
+parameters (the simulator's ``model parameters`` status on ``/diagnostics``: any field
+that differs from the advisor's or its boundary files' gives an ERROR naming it; until
+they are known the advice is at best a WARN saying so). It publishes ``advisory``
+(diagnostic_msgs/DiagnosticArray, one status; keys in the README) on every change of these
+inputs (changes arriving together, or faster than one per ``MIN_ADVISORY_INTERVAL_S``, are
+coalesced) and every second, plus the recommendation on
+``advisor/recommended_surface_torque`` and ``advisor/recommended_wob``. At exit it prints
+the changes of its level and region (:func:`~.advice_history.format_history`; bounded by
+``history_limit``, the dropped ones counted). With ``auto_apply`` it publishes the
+recommendation on the command topics itself, moving towards it at most at the configured
+rates (on the node's clock: simulated time with ``use_sim_time``).
 
 The model parameters, SI scales, command limits and initial commands have the simulator's
 names and defaults (:data:`~.simulator_settings.PARAMETER_SPECS`): load the same
 ``config/simulator.yaml`` with ``--params-file`` and both agree; the boundary files are
-refused unless they were computed for those model parameters.
+refused unless they were computed for those model parameters. Parameters are declared and
+checked by :class:`~.parameters.ParameterGate`.
 """
 
 from __future__ import annotations
 
 import gc
-import json
 import math
 import sys
 import time
 from collections import deque
-from dataclasses import asdict, dataclass, fields, replace
-from pathlib import Path
+from collections.abc import Mapping
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
@@ -47,30 +52,37 @@ from std_msgs.msg import Float64, String
 from drillstring_twin.analysis.advice import (
     UNKNOWN,
     Advice,
-    AdviceError,
     AdviceSettings,
     BoundaryLibrary,
     Command,
     Level,
-    assess,
-    rate_limited,
-    unavailable,
+    advise,
+    auto_apply_step,
+    twin_model_check,
 )
+from drillstring_twin.analysis.advice_history import ChangeHistory, format_history
+from drillstring_twin.analysis.twin_inputs import UNKNOWN_TWIN_MODEL, PipeCountTracker
 from drillstring_twin.model import ModelParameters, ParameterError, Regime, SIScale
+from drillstring_twin.model.pipes import DiskNamesError
+from drillstring_twin.output import write_json
 
 from .interface import (
     ADVISOR_NODE_NAME,
     ADVISORY_TOPIC,
     COMMAND_QOS,
+    DIAGNOSTICS_QOS,
+    DIAGNOSTICS_TOPIC,
     JOINT_STATES_TOPIC,
     LATCHED_QOS,
+    MODEL_STATUS_NAME,
     RECOMMENDED_SURFACE_TORQUE_TOPIC,
     RECOMMENDED_WOB_TOPIC,
     REGIME_TOPIC,
     SURFACE_TORQUE_TOPIC,
     WOB_TOPIC,
 )
-from .parameter_spec import ParameterSpec, ParameterValue
+from .parameter_spec import Apply, ParameterSpec, ParameterValue
+from .parameters import ParameterGate
 from .resources import config_file
 from .runtime import spin_until_shutdown
 from .simulator_settings import PARAMETER_SPECS
@@ -85,8 +97,9 @@ coalesced); the heartbeat comes on top."""
 OWN_ECHOES = 1000
 """Commands this node published whose echo on the command topics is still expected."""
 
-EXTRA_JOINTS = 3
-"""joint_states names besides the pipes: rotary_table, collar, bit."""
+PIPE_COUNT_WINDOW = 20
+"""joint_states samples within which a return to the previous pipe count means the names
+alternate (two twins on one topic), and that must agree to end it (:class:`PipeCountTracker`)."""
 
 PIPE_COUNT_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
@@ -106,52 +119,65 @@ _MODEL_NAMES = tuple(f.name for f in fields(ModelParameters) if f.name != "n_pip
 _SCALE_NAMES = tuple(f.name for f in fields(SIScale))
 _LIMIT_NAMES = ("min_surface_torque_nm", "max_surface_torque_nm", "min_wob_n", "max_wob_n")
 _INITIAL_NAMES = ("initial_surface_torque_nm", "initial_wob_n")
-_SHARED_NAMES = _MODEL_NAMES + _SCALE_NAMES + _LIMIT_NAMES + _INITIAL_NAMES
-_START_UP = ("auto_apply_rate_hz", "summary_json", *_INITIAL_NAMES)
 
 ADVISOR_SPECS: dict[str, ParameterSpec] = {
-    name: PARAMETER_SPECS[name] for name in _SHARED_NAMES
+    name: replace(PARAMETER_SPECS[name], apply=Apply.NEXT_ADVISORY)
+    for name in _MODEL_NAMES + _SCALE_NAMES + _LIMIT_NAMES
+} | {
+    name: replace(PARAMETER_SPECS[name], apply=Apply.START_UP) for name in _INITIAL_NAMES
 } | {
     spec.name: spec
     for spec in (
         ParameterSpec(
             "boundaries_path", str(config_file("boundaries")), "-",
             "boundary file, or a directory whose *.json files are used (one per pipe count)",
+            apply=Apply.NEXT_ADVISORY,
         ),
         ParameterSpec(
             "margin_torque_nm", 100.0, "N m",
             "torque margin the recommendation keeps above the monostable-rotation boundary",
-            0.0, 1e5,
+            0.0, 1e5, apply=Apply.NEXT_ADVISORY,
         ),
         ParameterSpec(
             "margin_wob_n", 1000.0, "N",
             "WOB margin the recommendation keeps from the monostable-rotation boundary",
-            0.0, 1e6,
+            0.0, 1e6, apply=Apply.NEXT_ADVISORY,
         ),
         ParameterSpec(
             "auto_apply", False, "-",
             "publish the recommendation on cmd/surface_torque and cmd/wob (rate limited)",
+            apply=Apply.NEXT_ADVISORY,
         ),
         ParameterSpec(
             "torque_rate_limit_nm_s", 50.0, "N m/s",
             "fastest change of the surface torque command with auto_apply", 1e-3, 1e6,
+            apply=Apply.NEXT_ADVISORY,
         ),
         ParameterSpec(
             "wob_rate_limit_n_s", 500.0, "N/s",
             "fastest change of the WOB command with auto_apply", 1e-3, 1e7,
+            apply=Apply.NEXT_ADVISORY,
         ),
         ParameterSpec(
             "auto_apply_rate_hz", 10.0, "Hz of the node's clock",
             "how often auto_apply publishes a step towards the recommendation", 0.1, 1000.0,
+            apply=Apply.START_UP,
         ),
         ParameterSpec(
             "summary_json", "", "-",
-            "at exit, also write the level/region changes to this JSON file ('' for none)",
+            "at exit, also write the level/region changes to this JSON file ('' for none, "
+            "'-' for standard output)", apply=Apply.START_UP,
+        ),
+        ParameterSpec(
+            "history_limit", 1000, "changes",
+            "changes of level or region kept for the exit summary (the first half and the "
+            "latest half; those between are counted)", 2, 1_000_000, apply=Apply.START_UP,
         ),
     )
 }
 """Every parameter of the advisor node: the simulator's model, scale, limit and
-initial-command parameters (same specs) and the advisor's own."""
+initial-command parameters (same specs; the initial commands at start-up only) and the
+advisor's own."""
 
 
 @dataclass(frozen=True)
@@ -167,9 +193,11 @@ class AdvisorConfig:
     torque_rate_limit_nm_s: float
     wob_rate_limit_n_s: float
     auto_apply_rate_hz: float
+    summary_json: str
+    history_limit: int
 
     @classmethod
-    def from_values(cls, values: dict[str, Any]) -> AdvisorConfig:
+    def from_values(cls, values: Mapping[str, Any]) -> AdvisorConfig:
         """Validate a complete set of values; raise ParameterError with the reason."""
         for name, spec in ADVISOR_SPECS.items():
             reason = spec.refusal(values[name])
@@ -190,55 +218,28 @@ class AdvisorConfig:
             SIScale(**{name: values[name] for name in _SCALE_NAMES}),
             settings, str(values["boundaries_path"]), initial, values["auto_apply"],
             values["torque_rate_limit_nm_s"], values["wob_rate_limit_n_s"],
-            values["auto_apply_rate_hz"],
+            values["auto_apply_rate_hz"], values["summary_json"], values["history_limit"],
         )
 
 
-@dataclass(frozen=True)
-class AdvisoryChange:
-    """A change of the advisory's level or region, at the twin's time (the stamp of the
-    latest joint_states read; NaN before the first)."""
-
-    time_s: float
-    level: str
-    region: str
-    observed_regime: str
-    surface_torque_nm: float
-    wob_n: float
-    message: str
+def _config_refusal(values: Mapping[str, ParameterValue]) -> str | None:
+    """Why a full set of advisor parameter values is refused, or None."""
+    try:
+        AdvisorConfig.from_values(values)
+    except ParameterError as error:
+        return str(error)
+    return None
 
 
-def format_history(changes: list[AdvisoryChange]) -> str:
-    """What the advisor said during a run: one line per change of level or region."""
-    lines = [f"Advisor ({ADVISOR_NODE_NAME}): {len(changes)} changes of level or region "
-             "(at the twin's simulated time, to within the joint_states sampling)"]
-    for change in changes:
-        when = f"{change.time_s:8.1f} s" if math.isfinite(change.time_s) else f"{'-':>8} s"
-        lines.append(
-            f"  {when}  {change.level:<5s} {change.region:<28s} "
-            f"torque {change.surface_torque_nm:7.1f} N m, WOB {change.wob_n / 1e3:6.2f} kN: "
-            f"{change.message}"
-        )
-    if changes:
-        last = changes[-1]
-        lines.append(f"Final advisory: {last.level} {last.region}")
-    return "\n".join(lines)
-
-
-def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
-    """ROS descriptor of an advisor parameter (type, range, read-only, documentation)."""
-    start_up = spec.name in _START_UP
-    descriptor = ParameterDescriptor(
-        name=spec.name,
-        description=f"{spec.description} [{spec.unit}]; "
-        + ("start-up only" if start_up else "changes apply at the next advisory"),
-        read_only=start_up,
-    )
-    if isinstance(spec.default, float) and spec.low is not None and spec.high is not None:
-        descriptor.floating_point_range = [
-            FloatingPointRange(from_value=spec.low, to_value=spec.high, step=0.0)
-        ]
-    return descriptor
+def model_status_values(message: DiagnosticArray) -> tuple[dict[str, str], str] | None:
+    """The last ``<simulator>: model parameters`` status of a /diagnostics message, as
+    (values by key, status name); None if it has none."""
+    suffix = f": {MODEL_STATUS_NAME}"
+    found = None
+    for status in message.status:
+        if status.name.endswith(suffix):
+            found = ({kv.key: kv.value for kv in status.values}, status.name)
+    return found
 
 
 class AdvisorNode(Node):
@@ -247,18 +248,19 @@ class AdvisorNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(ADVISOR_NODE_NAME, **kwargs)
         self._logger = self.get_logger()  # type: ignore[no-untyped-call]
-        for spec in ADVISOR_SPECS.values():
-            self.declare_parameter(spec.name, spec.default, _descriptor(spec))
-        self._values: dict[str, ParameterValue] = {
-            name: self.get_parameter(name).value for name in ADVISOR_SPECS
-        }
-        self._config = AdvisorConfig.from_values(self._values)  # raises ParameterError
+        self._parameters_rejected = 0
+        self._gate = ParameterGate(
+            self, ADVISOR_SPECS, _config_refusal, self._accept_parameters, self._refuse_parameter
+        )
+        self._config = AdvisorConfig.from_values(self._gate.values)  # raises ParameterError
         self._library = self._load_library(self._config)
         self._command = self._config.initial_command
         self._command_source = "initial parameters"
         self._rejected: str | None = None
         self._observed = UNKNOWN
-        self._n_pipes: int | None = None
+        self.pipes = PipeCountTracker(PIPE_COUNT_WINDOW)
+        self._twin_published: tuple[dict[str, str], str] | None = None
+        self._twin_model = UNKNOWN_TWIN_MODEL
         self._advice: Advice | None = None
         self._dirty = False
         self._last_change_wall = -math.inf  # the last advisory made for a change
@@ -267,7 +269,7 @@ class AdvisorNode(Node):
             axis: deque(maxlen=OWN_ECHOES) for axis in ("surface_torque", "wob")
         }
         self.advisories = 0
-        self.history: list[AdvisoryChange] = []
+        self.history = ChangeHistory(self._config.history_limit)
         self._received = 0
         self._twin_time_s = math.nan
         self._rejections = 0
@@ -282,6 +284,9 @@ class AdvisorNode(Node):
         self.create_subscription(Float64, SURFACE_TORQUE_TOPIC, self._on_torque, COMMAND_QOS)
         self.create_subscription(Float64, WOB_TOPIC, self._on_wob, COMMAND_QOS)
         self.create_subscription(String, REGIME_TOPIC, self._on_regime, LATCHED_QOS)
+        self.create_subscription(
+            DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, DIAGNOSTICS_QOS
+        )
         self._sampler = Node(
             f"_{self.get_name()}_joint_states", context=self.context,
             namespace=self.get_namespace(), start_parameter_services=False,
@@ -301,8 +306,6 @@ class AdvisorNode(Node):
         self._cap_timer = self.create_timer(MIN_ADVISORY_INTERVAL_S, self._flush, clock=steady)
         self._cap_timer.cancel()  # one-shot: armed while a change waits
         self.create_timer(1.0 / self._config.auto_apply_rate_hz, self._auto_apply_step)
-        self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._accept_parameters)
         self._logger.info(
             f"boundaries from {self._config.boundaries_path} (pipe counts "
             f"{self._library.pipe_counts or 'none'}), auto_apply {self._config.auto_apply}"
@@ -360,8 +363,35 @@ class AdvisorNode(Node):
             self._observed = message.data
             self._changed()
 
+    def _on_diagnostics(self, message: DiagnosticArray) -> None:
+        found = model_status_values(message)
+        if found is not None:
+            self._twin_published = found
+            self._check_twin_model()
+
+    def _check_twin_model(self) -> None:
+        """Compare the twin's model parameters (if known) with the advisor's and its files'."""
+        if self._twin_published is None:
+            return
+        check = twin_model_check(*self._twin_published, self._config.scale, self._library)
+        if check == self._twin_model:
+            return
+        self._twin_model = check
+        if check.matches:
+            self._logger.info(f"the twin's model parameters ({check.source}) match")
+        else:
+            self._logger.error(
+                f"the twin's model parameters ({check.source}) differ: {check.summary()}"
+            )
+        self._changed()
+
     def _read_joint_states(self) -> None:
         self._sampler_executor.spin_once(timeout_sec=0.0)
+        publishers = self._sampler.count_publishers(JOINT_STATES_TOPIC)
+        if self.pipes.set_publishers(publishers):
+            if publishers > 1:
+                self._logger.warning(f"{publishers} publishers on {JOINT_STATES_TOPIC}")
+            self._changed()
 
     def destroy_node(self) -> None:
         """Destroy the joint_states helper node too."""
@@ -372,18 +402,20 @@ class AdvisorNode(Node):
     def _on_joint_states(self, message: JointState) -> None:
         stamp = message.header.stamp
         self._twin_time_s = stamp.sec + 1e-9 * stamp.nanosec
-        n_pipes = len(message.name) - EXTRA_JOINTS
-        if n_pipes < 1:
-            self._logger.warning(
-                f"joint_states with {len(message.name)} names: not a drill string",
-                throttle_duration_sec=1.0,
-            )
+        before = self.pipes.pipe_count
+        try:
+            changed = self.pipes.observe(message.name)
+        except DiskNamesError as error:
+            self._logger.warning(f"{JOINT_STATES_TOPIC} ignored: {error}",
+                                 throttle_duration_sec=1.0)
             return
-        if n_pipes != self._n_pipes:
-            if self._n_pipes is not None:
-                self._logger.info(f"pipe count {self._n_pipes} -> {n_pipes}")
-            self._n_pipes = n_pipes
-            self._changed()
+        if not changed:
+            return
+        for conflict in self.pipes.errors():
+            self._logger.warning(conflict, throttle_duration_sec=10.0)
+        if before is not None and self.pipes.pipe_count != before:
+            self._logger.info(f"pipe count {before} -> {self.pipes.pipe_count}")
+        self._changed()
 
     def _changed(self) -> None:
         """Schedule an advisory (see the constructor)."""
@@ -401,24 +433,6 @@ class AdvisorNode(Node):
             self.publish_advisory()
 
     # -- assessment and output -----------------------------------------------------------
-    def _assess(self) -> Advice:
-        problems = tuple(self._library.problems)
-        if self._n_pipes is None:
-            waiting = f"waiting for {JOINT_STATES_TOPIC} to learn the pipe count"
-            return unavailable(
-                "; ".join([*problems, waiting]), self._command, self._observed,
-                problems=problems, level=Level.ERROR if problems else Level.STALE,
-            )
-        try:
-            selection = self._library.select(self._n_pipes)
-            return assess(
-                selection, self._config.scale, self._config.settings, self._command,
-                self._observed, problems, self._rejected,
-            )
-        except (AdviceError, ValueError, ArithmeticError, RuntimeError) as error:
-            return unavailable(str(error), self._command, self._observed, self._n_pipes,
-                               problems)
-
     @property
     def advice(self) -> Advice | None:
         """The latest advice published."""
@@ -432,26 +446,34 @@ class AdvisorNode(Node):
         """Assess the current inputs and publish the advisory and the recommendation."""
         if reassess:
             self._dirty = False
-        advice = self._assess() if reassess or self._advice is None else self._advice
-        if self._advice is None or (advice.level, advice.region) != (
-            self._advice.level, self._advice.region
-        ):
+        config = self._config
+        advice = self._advice
+        if reassess or advice is None:
+            advice = advise(
+                self._library, self._twin_model, self.pipes, config.scale, config.settings,
+                self._command, self._observed, self._rejected,
+            )
+        if self.history.observe(advice, self._twin_time_s):
             text = f"advisory {advice.level.name}: {advice.message}"
             if advice.level <= Level.WARN:
                 self._logger.info(text)
             else:
                 self._logger.warning(text)
-            self.history.append(AdvisoryChange(
-                self._twin_time_s, advice.level.name, advice.region,
-                advice.observed_regime, advice.command.surface_torque_nm, advice.command.wob_n,
-                advice.message,
-            ))
         self._advice = advice
         values = advice.key_values()
-        values["command_source"] = self._command_source
-        values["commands_received"] = str(self._received)
-        values["commands_rejected"] = str(self._rejections)
-        values["auto_apply"] = "true" if self._config.auto_apply else "false"
+        values.update({
+            "command_source": self._command_source,
+            "commands_received": str(self._received),
+            "commands_rejected": str(self._rejections),
+            "parameters_rejected": str(self._parameters_rejected),
+            "auto_apply": "true" if config.auto_apply else "false",
+            "twin_model_parameters": self._twin_model.summary(),
+            "joint_states_publishers": str(self.pipes.publishers),
+            "joint_states_rejected": str(self.pipes.rejected),
+            "pipe_count_conflicts": str(self.pipes.conflicts),
+            "history_changes": str(self.history.total),
+            "history_dropped": str(self.history.dropped),
+        })
         status = DiagnosticStatus(
             level=bytes([int(advice.level)]), name=f"{self.get_name()}: advisory",
             message=advice.message, hardware_id="drillstring",
@@ -469,20 +491,16 @@ class AdvisorNode(Node):
             self._rec_wob_pub.publish(Float64(data=target.wob_n))
 
     def report(self) -> str:
-        """Print what the advisor said (and write ``summary_json`` if set); the text."""
-        text = format_history(self.history) + (
+        """Print what the advisor said (and write ``summary_json`` if set); the text.
+
+        The text goes to standard output, or to standard error when the JSON does."""
+        target = self._config.summary_json
+        text = format_history(self.history, ADVISOR_NODE_NAME) + (
             f"\nCommands received: {self._received} ({self._rejections} rejected)"
         )
-        print(text, flush=True)
-        target = str(self.get_parameter("summary_json").value)
+        print(text, file=sys.stderr if target == "-" else sys.stdout, flush=True)
         if target:
-            Path(target).parent.mkdir(parents=True, exist_ok=True)
-            changes = [asdict(change) for change in self.history]
-            for change in changes:  # JSON has no NaN
-                if math.isnan(change["time_s"]):
-                    change["time_s"] = None
-            record = {"changes": changes}
-            Path(target).write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
+            write_json(self.history.record(), target)
         return text
 
     def _auto_apply_step(self) -> None:
@@ -494,11 +512,10 @@ class AdvisorNode(Node):
         if not config.auto_apply or advice is None or advice.recommendation is None:
             return
         period = 1.0 / config.auto_apply_rate_hz
-        elapsed = period if last is None else 1e-9 * (now_ns - last)
-        dt = min(max(elapsed, 0.0), 2.0 * period)  # a pause or clock jump is not a licence
-        step = rate_limited(
+        step = auto_apply_step(
             self._command, advice.recommendation.command,
-            config.torque_rate_limit_nm_s * dt, config.wob_rate_limit_n_s * dt,
+            period if last is None else 1e-9 * (now_ns - last), period,
+            config.torque_rate_limit_nm_s, config.wob_rate_limit_n_s,
         )
         if step == self._command:
             return
@@ -513,42 +530,48 @@ class AdvisorNode(Node):
         self._changed()
 
     # -- parameters ----------------------------------------------------------------------
-    def _candidate(self, parameters: list[Parameter]) -> dict[str, Any]:
-        values: dict[str, Any] = dict(self._values)
-        values.update({p.name: p.value for p in parameters if p.name in ADVISOR_SPECS})
-        return values
+    def _refuse_parameter(self, reason: str) -> None:
+        self._parameters_rejected += 1
+        self._logger.warning(f"parameter change refused: {reason}")
 
-    def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        try:
-            AdvisorConfig.from_values(self._candidate(parameters))
-        except ParameterError as error:
-            self._logger.warning(f"parameter change refused: {error}")
-            return SetParametersResult(successful=False, reason=str(error))
-        return SetParametersResult(successful=True)
-
-    def _accept_parameters(self, parameters: list[Parameter]) -> None:
-        self._values = self._candidate(parameters)
-        old, new = self._config, AdvisorConfig.from_values(self._values)
+    def _accept_parameters(
+        self, values: Mapping[str, ParameterValue], changed: list[Parameter]
+    ) -> None:
+        old, new = self._config, AdvisorConfig.from_values(values)
         self._config = new
         if (new.params, new.boundaries_path) != (old.params, old.boundaries_path):
             self._library = self._load_library(new)
         if new.auto_apply != old.auto_apply:
             self._last_apply_ns = None
             self._logger.info(f"auto_apply {'on' if new.auto_apply else 'off'}")
+        self._check_twin_model()
         self._changed()
 
 
 def main(args: list[str] | None = None) -> int:
-    """Console script ``advisor``: run the node until SIGINT; 0 on a clean exit."""
-    rclpy.init(args=args)
+    """Console script ``advisor``: run the node until SIGINT.
+
+    Exit codes: 0 on a clean exit, 2 for bad arguments or parameters (a message, no
+    traceback), 130 when interrupted during start-up."""
+    try:
+        rclpy.init(args=args)
+    except RuntimeError as error:  # rclpy's RCLError: the ROS arguments do not parse
+        print(
+            f"{ADVISOR_NODE_NAME}: invalid arguments: {error}\n(every -p NAME:=VALUE needs "
+            "a value; see --ros-args --help)", file=sys.stderr,
+        )
+        return 2
     try:
         node = AdvisorNode()
     except (
-        ParameterError, InvalidParameterValueException, InvalidParameterTypeException
+        ParameterError, InvalidParameterValueException, InvalidParameterTypeException,
     ) as error:
         print(f"{ADVISOR_NODE_NAME}: invalid parameters: {error}", file=sys.stderr)
         try_shutdown()
         return 2
+    except KeyboardInterrupt:
+        try_shutdown()
+        return 130
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     gc.freeze()  # what start-up made lives on: later collections need not scan it

@@ -21,6 +21,7 @@ class Apply(StrEnum):
 
     NEXT_STEP = "next step"
     NEXT_RESET = "next reset"
+    NEXT_ADVISORY = "next advisory"
     START_UP = "start-up only (read-only)"
 
 
