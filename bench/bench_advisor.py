@@ -6,9 +6,12 @@ message), then publishes surface-torque commands, each with a new value and each
 the previous advisory arrived (so that none is coalesced), and times from ``publish`` to
 the arrival of the advisory whose ``surface_torque_nm`` is that value. The values sweep
 across the regions of the plane (monostable rotation, bistable, tristable, sticking), so
-every kind of assessment is timed. Printed per pipe count (10 is a shipped file, 3 is
-interpolated): p50/p99/max end-to-end latency in ms (DDS both ways included), and the
-time of the assessment alone (``analysis.advice.assess`` in this process).
+every kind of assessment is timed. Before that it publishes the simulator's default
+model parameters on /diagnostics (as the twin does), so the advisor takes the path it takes
+with a twin: the parameters checked and matching. Printed per pipe count (10 is a shipped
+file, 3 is interpolated): p50/p99/max end-to-end latency in ms (DDS both ways included),
+the time of the advice alone (``analysis.advice.advise`` in this process), and the ratio
+of the end-to-end p50 to that baseline (how much of the latency is transport and node).
 
 Target (issue 5): under 10 ms.
 
@@ -29,7 +32,7 @@ os.environ.setdefault("ROS_DOMAIN_ID", "132")
 
 import numpy as np
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -37,10 +40,29 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from drillstring_twin.analysis.advice import AdviceSettings, BoundaryLibrary, Command, assess
+from drillstring_twin.analysis.advice import (
+    AdviceSettings,
+    BoundaryLibrary,
+    Command,
+    advise,
+    twin_model_check,
+)
+from drillstring_twin.analysis.twin_inputs import PipeCountTracker
 from drillstring_twin.model import ModelParameters, SIScale, disk_names
-from drillstring_twin.nodes.interface import COMMAND_QOS, STATE_QOS
+from drillstring_twin.nodes.interface import (
+    ADVISORY_TOPIC,
+    COMMAND_QOS,
+    DIAGNOSTICS_QOS,
+    DIAGNOSTICS_TOPIC,
+    JOINT_STATES_TOPIC,
+    MODEL_STATUS_NAME,
+    SIMULATOR_NODE_NAME,
+    STATE_QOS,
+    SURFACE_TORQUE_TOPIC,
+    WOB_TOPIC,
+)
 from drillstring_twin.nodes.resources import config_file
+from drillstring_twin.nodes.simulator_settings import SimulatorSettings, default_values
 
 PROBE_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
@@ -60,15 +82,24 @@ def _torques(count: int) -> list[float]:
     return [float(v) for v in sweep]
 
 
+def _model_values() -> dict[str, str]:
+    """What the simulator on its defaults publishes as its model parameters."""
+    settings = SimulatorSettings.from_values(default_values())
+    return {name: repr(value) for name, value in settings.model_values().items()}
+
+
 def assessment_times(n_pipes: int, torques: list[float]) -> np.ndarray:
-    """Milliseconds per ``assess`` call in this process, for the same commands."""
+    """Milliseconds per ``advise`` call in this process, for the same commands."""
     library = BoundaryLibrary(config_file("boundaries"), ModelParameters())
-    selection = library.select(n_pipes)
     scale, settings = SIScale(), AdviceSettings()
+    twin = twin_model_check(_model_values(), "bench", scale, library)
+    pipes = PipeCountTracker()
+    pipes.observe(disk_names(n_pipes))
+    library.select(n_pipes)  # (the node caches it too)
     times = []
     for torque in torques:
         start = time.perf_counter()
-        assess(selection, scale, settings, Command(torque, WOB_N), "stick_slip")
+        advise(library, twin, pipes, scale, settings, Command(torque, WOB_N), "stick_slip")
         times.append(1e3 * (time.perf_counter() - start))
     return np.array(times)
 
@@ -91,11 +122,17 @@ def measure(n_pipes: int, changes: int) -> np.ndarray:
         values = {kv.key: kv.value for kv in message.status[0].values}
         arrivals.setdefault(values["surface_torque_nm"], time.perf_counter())
         arrivals.setdefault(f"n={values['n_pipes']}", time.perf_counter())
+        arrivals.setdefault(f"twin={values['twin_model_parameters']}", time.perf_counter())
 
-    node.create_subscription(DiagnosticArray, "advisory", on_advisory, PROBE_QOS)
-    torque_pub = node.create_publisher(Float64, "cmd/surface_torque", COMMAND_QOS)
-    joints_pub = node.create_publisher(JointState, "joint_states", STATE_QOS)
-    wob_pub = node.create_publisher(Float64, "cmd/wob", COMMAND_QOS)
+    node.create_subscription(DiagnosticArray, ADVISORY_TOPIC, on_advisory, PROBE_QOS)
+    torque_pub = node.create_publisher(Float64, SURFACE_TORQUE_TOPIC, COMMAND_QOS)
+    joints_pub = node.create_publisher(JointState, JOINT_STATES_TOPIC, STATE_QOS)
+    wob_pub = node.create_publisher(Float64, WOB_TOPIC, COMMAND_QOS)
+    diagnostics_pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS)
+    model_status = DiagnosticArray(status=[DiagnosticStatus(
+        name=f"{SIMULATOR_NODE_NAME}: {MODEL_STATUS_NAME}",
+        values=[KeyValue(key=k, value=v) for k, v in _model_values().items()],
+    )])
 
     def spin_until(condition: object, timeout: float) -> bool:
         deadline = time.monotonic() + timeout
@@ -114,6 +151,11 @@ def measure(n_pipes: int, changes: int) -> np.ndarray:
             if spin_until(lambda: f"n={n_pipes}" in arrivals, 0.1):
                 break
         assert f"n={n_pipes}" in arrivals, "the advisor did not take the pipe count"
+        for _ in range(100):
+            diagnostics_pub.publish(model_status)
+            if spin_until(lambda: "twin=match" in arrivals, 0.1):
+                break
+        assert "twin=match" in arrivals, "the advisor did not take the model parameters"
         wob_pub.publish(Float64(data=WOB_N))
         time.sleep(0.05)
         for torque in _torques(changes):
@@ -138,13 +180,15 @@ def main() -> None:
     parser.add_argument("--pipes", type=int, nargs="+", default=[1, 3, 10])
     options = parser.parse_args()
     print(f"load average before: {os.getloadavg()}")
-    print("pipes  end-to-end p50 / p99 / max           assess() alone p50 / p99 / max")
+    print("pipes  end-to-end p50 / p99 / max           advise() alone p50 / p99 / max"
+          "      e2e/alone p50")
     for n_pipes in options.pipes:
         latencies = measure(n_pipes, options.changes)
         alone = assessment_times(n_pipes, _torques(options.changes))
+        ratio = np.percentile(latencies, 50) / np.percentile(alone, 50)
         verdict = "OK" if np.percentile(latencies, 99) < 10.0 else "ABOVE TARGET"
         print(f"{n_pipes:5d}  {_percentiles(latencies)}   {_percentiles(alone)}   "
-              f"(p99 target < 10 ms: {verdict})")
+              f"{ratio:6.1f}x  (p99 target < 10 ms: {verdict})")
     print(f"load average after: {os.getloadavg()}")
 
 

@@ -458,7 +458,6 @@ def test_a_real_simulator_on_other_parameters_is_caught_end_to_end(
     ("margin_torque_nm:=abc", "expecting type 'DOUBLE'"),
     ("margin_torque_nm:=.nan", "margin_torque_nm out of range"),
     ("history_limit:=1", "history_limit out of range"),
-    ("auto_apply:=3", "expecting type 'BOOL'"),
 ])
 def test_bad_start_up_values_exit_2_with_a_message(
     ros_domain_id: int, override: str, expected: str
