@@ -21,7 +21,7 @@ from drillstring_twin.model import (
     change_pipe_count,
     stable_rotation,
 )
-from drillstring_twin.nodes.simulator import SampleWindow
+from drillstring_twin.nodes.simulator_regime import SampleWindow
 from drillstring_twin.nodes.simulator_settings import (
     PARAMETER_SPECS,
     SimulatorSettings,
@@ -102,7 +102,7 @@ def test_initial_states_exist_or_are_refused() -> None:
     values["initial_state"] = "sticking"
     assert SimulatorSettings.from_values(values).initial_state.value == "sticking"
     values["initial_wob_n"] = SIScale().wob_to_si(150.0)  # below BEB: the bit cannot stick
-    with pytest.raises(ParameterError, match="no bit-sticking equilibrium"):
+    with pytest.raises(ParameterError, match="no sticking equilibrium"):
         SimulatorSettings.from_values(values)
 
 

@@ -14,21 +14,17 @@ from dataclasses import dataclass, fields
 from enum import StrEnum
 from typing import Any
 
-import numpy as np
-
 from drillstring_twin.model import (
     DEFAULT_STEP,
     DrillString,
     HybridState,
-    Mode,
     ModelParameters,
     OperatingPoint,
     ParameterError,
     SIScale,
-    equilibria,
-    stable_rotation,
-    sticking_state,
+    initial_state,
 )
+from drillstring_twin.model.equilibria import InitialStateName
 from drillstring_twin.model.parameters import command_refusal
 
 from .parameter_spec import Apply, ParameterSpec, ParameterValue
@@ -41,6 +37,12 @@ class InitialState(StrEnum):
     ROTATING = "rotating"
     STICKING = "sticking"
 
+
+_MODEL_INITIAL_STATES: dict[InitialState, InitialStateName] = {
+    InitialState.REST: "rest",
+    InitialState.ROTATING: "rotating",
+    InitialState.STICKING: "sticking",
+}
 
 # Default commands: the operating point of Fig. 3 (ups = 129.42, eps = 174.72) in SI units
 # with the default SIScale (24.658 N m and 158.49 N per nondimensional unit).
@@ -306,24 +308,16 @@ class SimulatorSettings:
         return command_refusal(kind, value, unit, low, high, non_negative=kind == "wob")
 
     def initial_hybrid_state(self, system: DrillString) -> HybridState:
-        """The configured initial state for ``system`` at the initial commands (time 0)."""
+        """The configured initial state for ``system`` at the initial commands (time 0).
+
+        The state is the model's :func:`~drillstring_twin.model.initial_state`; raises
+        ParameterError, naming the SI commands, when it does not exist there.
+        """
         point = self.operating_point(self.initial_surface_torque_nm, self.initial_wob_n)
-        if self.initial_state is InitialState.REST:
-            n = system.n_disks
-            return HybridState(system.make_state(np.zeros(n - 1), np.zeros(n)), Mode.STICK)
-        if self.initial_state is InitialState.STICKING:
-            if not any(e.kind == "sticking" for e in equilibria(system, point)):
-                raise ParameterError(
-                    f"initial_state 'sticking': there is no bit-sticking equilibrium at "
-                    f"{self.initial_surface_torque_nm:g} N m, {self.initial_wob_n:g} N "
-                    f"(it needs ups <= mu_sb eps; ups = {point.ups:.5g}, eps = {point.eps:.5g})"
-                )
-            return sticking_state(system, point.ups)
-        equilibrium = stable_rotation(system, point)
-        if equilibrium is None:
+        try:
+            return initial_state(system, point, _MODEL_INITIAL_STATES[self.initial_state])
+        except ParameterError as error:
             raise ParameterError(
-                f"initial_state 'rotating': there is no stable constant rotation at "
-                f"{self.initial_surface_torque_nm:g} N m, {self.initial_wob_n:g} N "
-                f"(ups = {point.ups:.5g}, eps = {point.eps:.5g})"
-            )
-        return equilibrium.state
+                f"initial_state '{self.initial_state.value}' at "
+                f"{self.initial_surface_torque_nm:g} N m, {self.initial_wob_n:g} N: {error}"
+            ) from None
