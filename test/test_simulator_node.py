@@ -1,7 +1,9 @@
 """The simulator node in-process: each test owns an rclpy Context and talks over DDS.
 
-The node is stepped deterministically with ``step_once`` (or by its paced thread where
-timing is the point) and compared with the model layer driven the same way.
+The node is stepped deterministically with ``step_once``, or by its paced loop under a
+controlled wall clock (:class:`ManualClock`), and compared with the model layer driven the
+same way. Nothing here depends on how fast the machine is: waits are for conditions, with
+generous timeouts; rates and latencies are measured by ``bench/``.
 """
 
 from __future__ import annotations
@@ -10,19 +12,22 @@ import math
 import time
 from collections import deque
 from collections.abc import Iterator
+from dataclasses import fields
 from typing import Any
 
 import numpy as np
 import pytest
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from ros_harness import RosHarness
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from std_srvs.srv import SetBool, Trigger
+from test_simulator_pacing import ManualClock
 
 from drillstring_twin.model import (
     DrillString,
@@ -40,14 +45,21 @@ from drillstring_twin.nodes.interface import (
     CLOCK_QOS,
     COMMAND_QOS,
     DIAGNOSTICS_QOS,
-    LATCHED_QOS,
+    MODEL_STATUS_NAME,
     STATE_QOS,
 )
 from drillstring_twin.nodes.simulator import SimulatorNode
+from drillstring_twin.nodes.simulator_pacing import PAUSED_POLL_S, PacedLoop
 
 SCALE = SIScale()
 UPS = 129.42
 TORQUE_NM = SCALE.torque_to_si(UPS)
+
+REGIME_PROBE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+"""The probe keeps every regime change it receives (the node's latched depth is 1)."""
 
 
 class Harness(RosHarness):
@@ -64,7 +76,7 @@ class Harness(RosHarness):
         probe.create_subscription(JointState, "joint_states", self.joint_states.append, STATE_QOS)
         probe.create_subscription(WrenchStamped, "bit_torque", self.wrenches.append, STATE_QOS)
         probe.create_subscription(String, "regime", lambda m: self.regimes.append(m.data),
-                                  LATCHED_QOS)
+                                  REGIME_PROBE_QOS)
         probe.create_subscription(DiagnosticArray, "/diagnostics", self.diagnostics.append,
                                   DIAGNOSTICS_QOS)
         probe.create_subscription(Clock, "/clock", self._on_clock, CLOCK_QOS)
@@ -76,9 +88,11 @@ class Harness(RosHarness):
         simulated = message.clock.sec + 1e-9 * message.clock.nanosec
         self.clock.append((time.perf_counter(), simulated))
 
-    def simulator(self, **parameters: Any) -> SimulatorNode:
+    def simulator(self, wall_clock: ManualClock | None = None, **parameters: Any) -> SimulatorNode:
         overrides = [Parameter(name, value=value) for name, value in parameters.items()]
-        self.sim = SimulatorNode(context=self.context, parameter_overrides=overrides)
+        self.sim = SimulatorNode(
+            wall_clock=wall_clock, context=self.context, parameter_overrides=overrides
+        )
         self.executor.add_node(self.sim)
         self.spin_until(
             lambda: self.torque_pub.get_subscription_count() > 0
@@ -134,12 +148,27 @@ class Harness(RosHarness):
             values.update({kv.key: kv.value for kv in status.values})
         return values
 
+    def pause(self, paused: bool) -> None:
+        """Pause or resume through the ``~/pause`` service."""
+        response = self.call(SetBool, "drillstring_simulator/pause", SetBool.Request(data=paused))
+        assert response.success and self.sim is not None and self.sim.paused == paused
+
     def close(self) -> None:
         if self.sim is not None:
             self.sim.stop()
             self.executor.remove_node(self.sim)
             self.sim.destroy_node()
         self.shutdown()
+
+
+def _values(message: DiagnosticArray) -> dict[str, str]:
+    """Every key of a /diagnostics message."""
+    return {kv.key: kv.value for status in message.status for kv in status.values}
+
+
+def _status(message: DiagnosticArray, name: str) -> Any:
+    (status,) = [s for s in message.status if s.name == f"drillstring_simulator: {name}"]
+    return status
 
 
 @pytest.fixture
@@ -261,9 +290,9 @@ def test_regime_follows_wob_steps_across_the_fig4_boundaries(ros: Harness) -> No
         assert sim.step_once()
         if k % 50 == 0:
             ros.executor.spin_once(timeout_sec=0.0)
-    ros.spin_for(0.3)
-    observed = _collapse(ros.regimes)
     predicted = _model_regimes(schedule, total, rate)
+    ros.spin_until(lambda: len(_collapse(ros.regimes)) >= len(predicted))
+    observed = _collapse(ros.regimes)
     assert observed == predicted
     # what the paper's boundaries say: rotation at eps 150; above F1 only sticking is
     # left; below the boundary-equilibrium value the bit spins up again
@@ -273,8 +302,8 @@ def test_regime_follows_wob_steps_across_the_fig4_boundaries(ros: Harness) -> No
     assert observed[-1] == "constant_rotation"
 
 
-def test_reset_and_pause(ros: Harness) -> None:
-    sim = ros.simulator(real_time_factor=20.0)
+def test_reset_returns_to_the_initial_state_and_time_keeps_running(ros: Harness) -> None:
+    ros.simulator(real_time_factor=20.0)
     ros.steps(30)
     ros.command(torque_nm=5000.0)
     ros.steps(5)
@@ -291,20 +320,16 @@ def test_reset_and_pause(ros: Harness) -> None:
     stamp = ros.joint_states[-1].header.stamp
     assert stamp.sec + 1e-9 * stamp.nanosec == pytest.approx(0.36)  # time keeps running
 
-    sim.start()  # the paced loop at real-time factor 20
-    ros.spin_until(lambda: len(ros.clock) > 20)
-    response = ros.call(SetBool, "drillstring_simulator/pause", SetBool.Request(data=True))
-    assert response.success and sim.paused
-    ros.spin_for(0.2)
-    paused_at = ros.clock[-1][1]
-    count = len(ros.joint_states)
-    ros.spin_for(0.6)
-    assert len(ros.joint_states) == count
-    assert ros.clock[-1][1] == paused_at
-    response = ros.call(SetBool, "drillstring_simulator/pause", SetBool.Request(data=False))
-    assert response.success and not sim.paused
-    ros.spin_for(0.3)
-    assert ros.clock[-1][1] > paused_at + 1.0
+
+def test_paced_thread_runs_and_a_pause_stops_it(ros: Harness) -> None:
+    sim = ros.simulator(real_time_factor=20.0, publish_rate_hz=10.0)
+    sim.start()
+    ros.spin_until(lambda: len(ros.joint_states) > 5)  # the thread steps and publishes
+    ros.pause(True)
+    steps = _values(sim.diagnostics())["steps"]
+    sim.stop()  # joins the thread: no step made it past the pause
+    assert _values(sim.diagnostics())["steps"] == steps
+    assert sim.failure is None
 
 
 def test_bad_commands_are_rejected_and_counted(ros: Harness) -> None:
@@ -364,24 +389,49 @@ def test_parameters_outside_their_ranges_are_refused(ros: Harness) -> None:
     assert ros.sim.get_parameter("gamma_p").value == 3.0
 
 
-def _clock_rate(ros: Harness, seconds: float) -> float:
-    """Simulated seconds per wall second of /clock as received (least-squares slope)."""
-    ros.clock.clear()
-    ros.spin_for(seconds)
-    wall, simulated = np.array(ros.clock).T
-    return float(np.polyfit(wall - wall[0], simulated, 1)[0])
+def _paced_steps(loop: PacedLoop, count: int) -> None:
+    """Run the loop's passes until it made ``count`` steps (a wake-up costs a pass)."""
+    made = 0
+    for _ in range(count + 5):
+        made += loop.run_once()
+        if made == count:
+            return
+    raise AssertionError(f"{made} steps in {count + 5} passes")
 
 
-def test_clock_advances_at_the_real_time_factor(ros: Harness) -> None:
-    sim = ros.simulator(real_time_factor=20.0, publish_rate_hz=10.0)
-    sim.start()
-    ros.spin_until(lambda: len(ros.clock) > 10)
-    # tolerance for a shared 2-core machine; the rate itself is measured by bench/
-    assert _clock_rate(ros, 2.0) == pytest.approx(20.0, rel=0.1)
+def test_paced_loop_keeps_the_real_time_factor_across_changes_and_pauses(ros: Harness) -> None:
+    clock = ManualClock()
+    sim = ros.simulator(wall_clock=clock, real_time_factor=20.0, publish_rate_hz=10.0)
+    loop = sim.pacing
+    start = clock.t
+    _paced_steps(loop, 40)
+    ros.spin_until(lambda: bool(ros.clock) and ros.clock[-1][1] == 4.0)
+    assert clock.t - start == pytest.approx(4.0 / 20.0, abs=1e-9)  # simulated = 20 x wall
+
+    clock.t += 1.0  # the change arrives late: the schedule must not catch up
     (result,) = ros.set_parameters(real_time_factor=50.0)
     assert result.successful
-    ros.spin_for(0.3)
-    assert _clock_rate(ros, 2.0) == pytest.approx(50.0, rel=0.1)
+    changed = clock.t
+    _paced_steps(loop, 50)
+    ros.spin_until(lambda: ros.clock[-1][1] == 9.0)
+    assert clock.t - changed == pytest.approx(5.0 / 50.0, abs=1e-9)
+
+    ros.pause(True)
+    paused = clock.t
+    while clock.t < paused + 1.0:  # a second passes: the loop polls, it does not step
+        assert not loop.run_once()
+    assert clock.t == pytest.approx(paused + 1.0)
+    assert clock.sleeps[-10:] == [PAUSED_POLL_S] * 10
+    values = _values(sim.diagnostics())
+    assert values["steps"] == "90" and values["sim_time_s"] == "9"
+    ros.pause(False)
+    resumed = clock.t
+    _paced_steps(loop, 10)
+    assert clock.t - resumed == pytest.approx(1.0 / 50.0, abs=1e-9)  # no burst after resume
+    values = _values(sim.diagnostics())
+    assert values["steps"] == "100" and values["sim_time_s"] == "10"
+    assert values["resyncs"] == "0" and values["step_overruns"] == "0"
+    assert values["requested_real_time_factor"] == "50"
 
 
 def test_live_n_pipes_change_keeps_the_run_going(ros: Harness) -> None:
@@ -418,15 +468,97 @@ def test_live_n_pipes_change_keeps_the_run_going(ros: Harness) -> None:
 
 
 def test_command_latency_is_measured_from_arrival_to_publication(ros: Harness) -> None:
-    ros.simulator()
+    clock = ManualClock()
+    sim = ros.simulator(wall_clock=clock)
     ros.steps(2)
-    published = time.perf_counter()
-    ros.command(torque_nm=3000.0)  # returns once the node has queued it
-    time.sleep(0.05)
+    ros.command(torque_nm=3000.0)  # returns once the node has queued it (arrival: now)
+    clock.t += 0.05
     ros.steps(1)
-    seen = time.perf_counter()
     assert ros.joint_states[-1].effort[0] == 3000.0
-    values = ros.diagnostic_values()
-    latency_ms = float(values["command_latency_max_ms"])
-    assert 50.0 <= latency_ms <= 1e3 * (seen - published)
+    values = _values(sim.diagnostics())
+    assert float(values["command_latency_max_ms"]) == pytest.approx(50.0)
+    assert float(values["command_latency_p50_ms"]) == pytest.approx(50.0)
     assert values["applied_commands"] == "1"
+
+
+def test_model_parameters_status_carries_every_parameter_in_force(ros: Harness) -> None:
+    ros.simulator()
+    expected = {
+        f.name: repr(getattr(group, f.name))
+        for group in (ModelParameters(), SIScale())
+        for f in fields(group)
+    }
+
+    def model_status() -> dict[str, str]:
+        count = len(ros.diagnostics)
+        ros.spin_until(lambda: len(ros.diagnostics) > count)
+        status = _status(ros.diagnostics[-1], MODEL_STATUS_NAME)
+        return {kv.key: kv.value for kv in status.values}
+
+    assert model_status() == expected
+    (result,) = ros.set_parameters(mu_sb=0.9)
+    assert result.successful
+    ros.steps(1)  # the change is in force from the next step
+    assert model_status() == {**expected, "mu_sb": repr(0.9)}
+
+
+def test_a_command_flood_into_a_paused_node_stays_bounded_and_counted(ros: Harness) -> None:
+    """The short version of bench/bench_flood.py: thousands of commands while paused."""
+    sim = ros.simulator(start_paused=True)
+    ros.command(torque_nm=3000.0, wob_n=20000.0)  # first of each: sequence numbers known
+    flood = 2000
+    for k in range(flood):
+        ros.torque_pub.publish(Float64(data=3000.0 + 0.5 * k))
+        ros.wob_pub.publish(Float64(data=20000.0 + k))
+        if k % 50 == 0:
+            ros.executor.spin_once(timeout_sec=0.0)
+            assert sim.queued_commands <= 2
+    total = 2 + 2 * flood
+
+    def counted() -> dict[str, str]:
+        return _values(sim.diagnostics())
+
+    def accounted(values: dict[str, str]) -> int:
+        return sum(int(values[k]) for k in ("dropped_while_paused", "lost_commands",
+                                            "queued_commands"))
+
+    ros.spin_until(lambda: accounted(counted()) == total, timeout=30.0)
+    values = counted()
+    assert values["queued_commands"] == "2"  # the latest of each topic
+    assert values["applied_commands"] == "0" and values["rejected_commands"] == "0"
+    assert values["dropped_queue_full"] == "0"
+    assert int(values["dropped_commands"]) == int(values["dropped_while_paused"]) > 0
+    ros.pause(False)
+    ros.steps(1)  # the first step after resume applies just the latest two
+    assert _values(sim.diagnostics())["applied_commands"] == "2"
+    last_torque, last_wob = 3000.0 + 0.5 * (flood - 1), 20000.0 + flood - 1
+    assert ros.joint_states[-1].effort[0] == last_torque
+    ros.spin_until(lambda: len(ros.wrenches) == 1)
+    assert ros.wrenches[-1].wrench.force.z == last_wob
+    mirror = ModelMirror(_rest())
+    mirror.torque_nm, mirror.wob_n = last_torque, last_wob
+    _assert_states_match(ros.joint_states, [mirror.step()])  # the state is intact
+
+
+def test_a_second_simulator_of_the_same_name_is_reported(ros: Harness) -> None:
+    ros.simulator()
+    fresh = ros.diagnostic_values()  # after a graph check
+    assert fresh["nodes_with_this_name"] == "1" and fresh["joint_states_publishers"] == "1"
+    assert _status(ros.diagnostics[-1], "graph").level == DiagnosticStatus.OK
+    second = SimulatorNode(context=ros.context)
+    ros.executor.add_node(second)
+    try:
+        def warned() -> bool:
+            if not ros.diagnostics:
+                return False
+            graph = _status(ros.diagnostics[-1], "graph")
+            values = {kv.key: kv.value for kv in graph.values}
+            return graph.level == DiagnosticStatus.WARN and values == {
+                "nodes_with_this_name": "2", "joint_states_publishers": "2"
+            }
+
+        ros.spin_until(warned, timeout=20.0)
+        assert "joint_states" in _status(ros.diagnostics[-1], "graph").message
+    finally:
+        ros.executor.remove_node(second)
+        second.destroy_node()

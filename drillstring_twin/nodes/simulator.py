@@ -183,6 +183,11 @@ class SimulatorNode(Node):
                 self._simulation.clock_ns, settings.publish_period_ns, settings.real_time_factor
             )
 
+    def paced_step(self) -> bool:
+        """The paced loop's step: :meth:`step_once` unless paused since the loop planned it."""
+        with self._lock:
+            return not self._paused and self.step_once()
+
     def step_once(self) -> bool:
         """Apply queued commands and parameter changes, advance one publish interval, publish.
 

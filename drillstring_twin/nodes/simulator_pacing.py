@@ -138,12 +138,12 @@ class Steppable(Protocol):
     def pace(self) -> Pace | None:
         """The current pace (after applying pending settings); None while paused."""
 
-    def step_once(self) -> bool:
-        """Advance one step and publish; False when the model refused the step."""
+    def paced_step(self) -> bool:
+        """Advance one step and publish unless paused meanwhile; False when no step was made."""
 
 
 class PacedLoop:
-    """Calls ``target.step_once`` at the schedule's deadlines until stopped."""
+    """Calls ``target.paced_step`` at the schedule's deadlines until stopped."""
 
     def __init__(self, target: Steppable, clock: PacingClock, spin_s: float = SPIN_S) -> None:
         self.target = target
@@ -168,7 +168,7 @@ class PacedLoop:
         if remaining > spin and self.clock.sleep(remaining - spin):
             return False
         self.clock.spin_until(deadline)
-        if not self.target.step_once():
+        if not self.target.paced_step():
             return False
         if deadline > -math.inf:
             after = self.target.pace()
