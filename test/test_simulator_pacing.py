@@ -245,6 +245,10 @@ def test_sequence_gaps_count_lost_commands_of_a_single_publisher() -> None:
     for sequence in (1, 20, 3):
         inbox.note_sequence("wob", sequence)
     assert inbox.counters.sequence_gaps == 5
-    inbox.note_lost(4)
+    inbox.note_lost("wob", 4)  # several publishers: the event is the only count
+    inbox.set_single_publisher("wob", True)
+    inbox.note_lost("wob", 2)  # the same losses show as a sequence gap: not counted twice
+    inbox.note_lost("surface_torque", 3)  # never numbered: the event counts
     counters, _ = inbox.snapshot()
-    assert counters.lost_events == 4 and counters.lost == 9
+    assert counters.lost_events == 9 and counters.lost_events_not_in_gaps == 7
+    assert counters.lost == 5 + 7

@@ -116,10 +116,10 @@ class SimulatorNode(Node):
             DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS
         )
         self._clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, CLOCK_QOS)
-        lost = SubscriptionEventCallbacks(message_lost=self._on_message_lost)
         self._command_subs = {
             kind: self.create_subscription(
-                Float64, topic, self._command_callback(kind), COMMAND_QOS, event_callbacks=lost
+                Float64, topic, self._command_callback(kind), COMMAND_QOS,
+                event_callbacks=SubscriptionEventCallbacks(message_lost=self._lost_callback(kind)),
             )
             for kind, topic in (("surface_torque", SURFACE_TORQUE_TOPIC), ("wob", WOB_TOPIC))
         }
@@ -239,8 +239,11 @@ class SimulatorNode(Node):
 
         return on_command
 
-    def _on_message_lost(self, info: QoSMessageLostInfo) -> None:
-        self._inbox.note_lost(info.total_count_change)
+    def _lost_callback(self, kind: str) -> Any:
+        def on_message_lost(info: QoSMessageLostInfo) -> None:
+            self._inbox.note_lost(kind, info.total_count_change)
+
+        return on_message_lost
 
     @property
     def queued_commands(self) -> int:

@@ -198,6 +198,7 @@ class DiagnosticsReport:
                 "lost_commands": counters.lost,
                 "lost_sequence_gaps": counters.sequence_gaps,
                 "lost_qos_events": counters.lost_events,
+                "lost_qos_events_not_in_gaps": counters.lost_events_not_in_gaps,
                 "rejected_parameters": snap.rejected_parameters,
                 "last_rejection": snap.last_rejection,
             },

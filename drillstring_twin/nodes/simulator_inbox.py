@@ -6,7 +6,11 @@ is kept (an older one could never matter: all queued commands apply together at 
 step); while it runs at most :data:`QUEUE_LIMIT` commands wait and the oldest gives way.
 Every command that gives way is counted, as is every command the middleware never
 delivered: a gap in the publisher's sequence numbers (the subscription's history
-overflowed before the executor took the messages) or a ``message_lost`` QoS event.
+overflowed before the executor took the messages, or the publisher's history dropped
+them) or a ``message_lost`` QoS event. With Fast DDS (Jazzy wheels) the event reports
+only samples the publisher dropped, which the sequence numbers show as well; so events
+count as losses only where no sequence gap can: a stream without sequence numbers or a
+topic with several publishers.
 """
 
 from __future__ import annotations
@@ -41,6 +45,7 @@ class InboxCounters:
     dropped_queue_full: int = 0
     sequence_gaps: int = 0
     lost_events: int = 0
+    lost_events_not_in_gaps: int = 0
 
     @property
     def dropped(self) -> int:
@@ -50,7 +55,7 @@ class InboxCounters:
     @property
     def lost(self) -> int:
         """Commands published but never received (middleware counts)."""
-        return self.sequence_gaps + self.lost_events
+        return self.sequence_gaps + self.lost_events_not_in_gaps
 
 
 class CommandInbox:
@@ -123,10 +128,12 @@ class CommandInbox:
             if last is not None and sequence > last + 1 and self._single_publisher[kind]:
                 self.counters.sequence_gaps += sequence - last - 1
 
-    def note_lost(self, count_change: int) -> None:
+    def note_lost(self, kind: str, count_change: int) -> None:
         """Count messages the middleware reported lost (``message_lost`` event)."""
         with self._lock:
             self.counters.lost_events += count_change
+            if kind not in self._last_sequence or not self._single_publisher[kind]:
+                self.counters.lost_events_not_in_gaps += count_change
 
     def snapshot(self) -> tuple[InboxCounters, int]:
         """A copy of the counters and the queue length, consistent with each other."""
