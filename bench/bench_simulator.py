@@ -13,6 +13,8 @@ rotary table's effort is the applied torque). Printed per factor:
 - messages lost (gaps in the stamps);
 - command-to-state latency: end to end (publish here -> first state reflecting it here)
   and as the node measures it (arrival -> publication), p50/p99/max;
+- the node's command counters (applied, dropped from its bounded queue, lost in the
+  middleware); bench/bench_flood.py floods it;
 - CPU share of the simulator process (percent of one core) and of this process.
 
 Targets (issue 3): rate within 0.5 % and p99 jitter under 2 ms at factors 1 and 10.
@@ -174,6 +176,11 @@ def run_factor(factor: float, seconds: float, n_pipes: int, rate_hz: float) -> N
         f"{float(d.get('command_latency_p50_ms', 'nan')):.3f} / "
         f"{float(d.get('command_latency_p99_ms', 'nan')):.3f} / "
         f"{float(d.get('command_latency_max_ms', 'nan')):.3f}"
+    )
+    print(
+        f"  commands (node)    applied {d.get('applied_commands')}, dropped "
+        f"{d.get('dropped_commands')}, lost {d.get('lost_commands')}, queued at the end "
+        f"{d.get('queued_commands')}"
     )
     print(
         f"  CPU share          simulator {100 * cpu / wall:5.1f} % of a core, "

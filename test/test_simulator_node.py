@@ -71,7 +71,7 @@ class Harness(RosHarness):
         self.wrenches: list[WrenchStamped] = []
         self.regimes: list[str] = []
         self.diagnostics: list[DiagnosticArray] = []
-        self.clock: list[tuple[float, float]] = []  # (wall, simulated) seconds
+        self.clock: list[float] = []  # simulated seconds
         probe = self.probe
         probe.create_subscription(JointState, "joint_states", self.joint_states.append, STATE_QOS)
         probe.create_subscription(WrenchStamped, "bit_torque", self.wrenches.append, STATE_QOS)
@@ -85,8 +85,7 @@ class Harness(RosHarness):
         self.sim: SimulatorNode | None = None
 
     def _on_clock(self, message: Clock) -> None:
-        simulated = message.clock.sec + 1e-9 * message.clock.nanosec
-        self.clock.append((time.perf_counter(), simulated))
+        self.clock.append(message.clock.sec + 1e-9 * message.clock.nanosec)
 
     def simulator(self, wall_clock: ManualClock | None = None, **parameters: Any) -> SimulatorNode:
         overrides = [Parameter(name, value=value) for name, value in parameters.items()]
@@ -125,24 +124,24 @@ class Harness(RosHarness):
 
     def call(self, service_type: Any, name: str, request: Any) -> Any:
         client = self.probe.create_client(service_type, name)
-        assert client.wait_for_service(timeout_sec=5.0)
+        assert client.wait_for_service(timeout_sec=30.0)
         future = client.call_async(request)
-        self.executor.spin_until_future_complete(future, timeout_sec=5.0)
+        self.executor.spin_until_future_complete(future, timeout_sec=30.0)
         assert future.done()
         self.probe.destroy_client(client)
         return future.result()
 
     def set_parameters(self, **values: Any) -> list[Any]:
         client = AsyncParameterClient(self.probe, "drillstring_simulator")
-        assert client.wait_for_services(timeout_sec=5.0)
+        assert client.wait_for_services(timeout_sec=30.0)
         future = client.set_parameters([Parameter(k, value=v) for k, v in values.items()])
-        self.executor.spin_until_future_complete(future, timeout_sec=5.0)
+        self.executor.spin_until_future_complete(future, timeout_sec=30.0)
         return list(future.result().results)
 
     def diagnostic_values(self) -> dict[str, str]:
         """Every key of the latest /diagnostics message (waits for a fresh one)."""
         count = len(self.diagnostics)
-        self.spin_until(lambda: len(self.diagnostics) > count, timeout=5.0)
+        self.spin_until(lambda: len(self.diagnostics) > count, timeout=20.0)
         values = {}
         for status in self.diagnostics[-1].status:
             values.update({kv.key: kv.value for kv in status.values})
@@ -344,7 +343,7 @@ def test_bad_commands_are_rejected_and_counted(ros: Harness) -> None:
         publisher = ros.torque_pub if kind == "torque" else ros.wob_pub
         publisher.publish(Float64(data=value))
     values: dict[str, str] = {}
-    deadline = time.monotonic() + 5.0
+    deadline = time.monotonic() + 30.0
     while values.get("rejected_commands") != "8":
         assert time.monotonic() < deadline, values
         values = ros.diagnostic_values()
@@ -405,7 +404,7 @@ def test_paced_loop_keeps_the_real_time_factor_across_changes_and_pauses(ros: Ha
     loop = sim.pacing
     start = clock.t
     _paced_steps(loop, 40)
-    ros.spin_until(lambda: bool(ros.clock) and ros.clock[-1][1] == 4.0)
+    ros.spin_until(lambda: bool(ros.clock) and ros.clock[-1] == 4.0)
     assert clock.t - start == pytest.approx(4.0 / 20.0, abs=1e-9)  # simulated = 20 x wall
 
     clock.t += 1.0  # the change arrives late: the schedule must not catch up
@@ -413,7 +412,7 @@ def test_paced_loop_keeps_the_real_time_factor_across_changes_and_pauses(ros: Ha
     assert result.successful
     changed = clock.t
     _paced_steps(loop, 50)
-    ros.spin_until(lambda: ros.clock[-1][1] == 9.0)
+    ros.spin_until(lambda: ros.clock[-1] == 9.0)
     assert clock.t - changed == pytest.approx(5.0 / 50.0, abs=1e-9)
 
     ros.pause(True)

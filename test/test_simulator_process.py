@@ -23,7 +23,8 @@ from std_srvs.srv import SetBool
 
 from drillstring_twin.nodes.interface import COMMAND_QOS, STATE_QOS
 
-STARTUP_TIMEOUT_S = 60.0  # rclpy import plus loading the compiled kernels
+STARTUP_TIMEOUT_S = 120.0  # rclpy import plus loading the compiled kernels, on a busy machine
+REPLY_TIMEOUT_S = 30.0  # generous: only a hang may fail these waits, never slowness
 
 
 def _exercise_simulator(
@@ -59,24 +60,26 @@ def _exercise_simulator(
         spin_until(lambda: bool(joints) and wob.get_subscription_count() > 0, STARTUP_TIMEOUT_S)
         assert joints[-1].name == ["rotary_table", "pipe_1", "collar", "bit"]
         wob.publish(Float64(data=20000.0))
-        spin_until(lambda: bool(wrenches) and wrenches[-1].wrench.force.z == 20000.0, 10.0)
+        spin_until(
+            lambda: bool(wrenches) and wrenches[-1].wrench.force.z == 20000.0, REPLY_TIMEOUT_S
+        )
 
         parameters = AsyncParameterClient(node, "/rig/drillstring_simulator")
-        assert parameters.wait_for_services(timeout_sec=10.0)
+        assert parameters.wait_for_services(timeout_sec=REPLY_TIMEOUT_S)
         future = parameters.set_parameters([Parameter("n_pipes", value=2)])
-        executor.spin_until_future_complete(future, timeout_sec=10.0)
+        executor.spin_until_future_complete(future, timeout_sec=REPLY_TIMEOUT_S)
         assert future.result().results[0].successful
-        spin_until(lambda: len(joints[-1].name) == 5, 10.0)
+        spin_until(lambda: len(joints[-1].name) == 5, REPLY_TIMEOUT_S)
 
         client = node.create_client(SetBool, "/rig/drillstring_simulator/pause")
-        assert client.wait_for_service(timeout_sec=10.0)
+        assert client.wait_for_service(timeout_sec=REPLY_TIMEOUT_S)
         future = client.call_async(SetBool.Request(data=True))
-        executor.spin_until_future_complete(future, timeout_sec=10.0)
+        executor.spin_until_future_complete(future, timeout_sec=REPLY_TIMEOUT_S)
         assert future.result().success
     finally:
         process.send_signal(signal.SIGINT)
         try:
-            _, stderr = process.communicate(timeout=20.0)
+            _, stderr = process.communicate(timeout=REPLY_TIMEOUT_S)
         finally:
             if process.poll() is None:
                 process.kill()

@@ -56,7 +56,8 @@ from .parameter_spec import ParameterValue
 from .parameters import ParameterGate
 from .runtime import spin_until_shutdown
 from .simulator_core import Simulation
-from .simulator_diagnostics import DiagnosticsReport, GraphCheck, Snapshot
+from .simulator_diagnostics import DiagnosticsReport, Snapshot
+from .simulator_graph import GraphCheck
 from .simulator_inbox import Command, CommandInbox
 from .simulator_messages import StateMessages, stamp
 from .simulator_pacing import STATS_SAMPLES, Pace, PacedLoop, PacingClock, WallClock
@@ -332,11 +333,7 @@ class SimulatorNode(Node):
     # -- heartbeat: regime, graph check and diagnostics ----------------------------------
     def _check_graph(self) -> None:
         """Look for a second simulator: a node of the same name or another state publisher."""
-        name, namespace = self.get_name(), self.get_namespace()
-        same_name = sum(
-            1 for n, ns in self.get_node_names_and_namespaces() if (n, ns) == (name, namespace)
-        )
-        graph = GraphCheck(same_name, self.count_publishers(self._joint_pub.topic_name))
+        graph = GraphCheck.of(self, self._joint_pub.topic_name)
         for kind, subscription in self._command_subs.items():
             single = self.count_publishers(subscription.topic_name) <= 1
             self._inbox.set_single_publisher(kind, single)

@@ -20,34 +20,13 @@ from drillstring_twin.model import Regime
 
 from .interface import MODEL_STATUS_NAME
 from .simulator_core import Simulation
+from .simulator_graph import GraphCheck
 from .simulator_inbox import InboxCounters
 from .simulator_pacing import Schedule
 
 _WARN_REGIMES = (Regime.STICK_SLIP, Regime.BIT_STICKING)
 
 HARDWARE_ID = "drillstring"
-
-
-@dataclass(frozen=True)
-class GraphCheck:
-    """Who else is on the graph that should not be: another node of this name, or another
-    publisher of ``joint_states`` (two simulators would interleave their states)."""
-
-    nodes_with_this_name: int
-    joint_states_publishers: int
-
-    @property
-    def problem(self) -> str | None:
-        """What is wrong, or None."""
-        problems = []
-        if self.nodes_with_this_name > 1:
-            problems.append(f"{self.nodes_with_this_name} nodes share this node's name")
-        if self.joint_states_publishers > 1:
-            problems.append(
-                f"{self.joint_states_publishers} publishers on joint_states (this node and "
-                f"{self.joint_states_publishers - 1} other(s)): their states interleave"
-            )
-        return "; ".join(problems) if problems else None
 
 
 @dataclass(frozen=True)
