@@ -21,12 +21,12 @@ from drillstring_twin.model import (
     change_pipe_count,
     stable_rotation,
 )
-from drillstring_twin.nodes.simulator_regime import SampleWindow
 from drillstring_twin.nodes.simulator_settings import (
     PARAMETER_SPECS,
     SimulatorSettings,
     default_values,
 )
+from drillstring_twin.nodes.simulator_window import SampleWindow
 
 
 def test_config_file_holds_every_parameter_at_its_default(repo_root: Path) -> None:

@@ -61,8 +61,8 @@ from .simulator_graph import GraphCheck
 from .simulator_inbox import Command, CommandInbox
 from .simulator_messages import StateMessages, stamp
 from .simulator_pacing import STATS_SAMPLES, Pace, PacedLoop, PacingClock, WallClock
-from .simulator_regime import SampleWindow
 from .simulator_settings import PARAMETER_SPECS, SimulatorSettings
+from .simulator_window import SampleWindow
 
 HEARTBEAT_PERIOD_S = 1.0
 """Wall-clock period of the regime heartbeat, the graph check and /diagnostics."""

@@ -127,7 +127,7 @@ class DiagnosticsReport:
         requested = settings.real_time_factor
         slow = requested > 0.0 and not snap.paused and achieved_rtf < 0.95 * requested
         late = overruns > last_overruns
-        lateness = percentiles_ms(schedule.lateness.values())
+        lateness = percentiles_ms(schedule.lateness_values())
         latency = percentiles_ms(snap.latencies)
         level = DiagnosticStatus.WARN if (slow or late) else DiagnosticStatus.OK
         if simulation.zeno_errors:

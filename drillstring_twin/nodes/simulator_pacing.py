@@ -18,7 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
-from .simulator_regime import SampleWindow
+from .simulator_window import SampleWindow
 
 MAX_LAG_S = 0.5
 """When the loop falls this far (wall seconds) behind its deadlines it stops catching up
@@ -124,12 +124,19 @@ class Schedule:
 
         ``pace`` is the pace after the step (its clock is the one to re-anchor at).
         """
-        self.lateness.append(lateness)
-        if lateness > pace.wall_period:
-            self.overruns += 1
-        if lateness > MAX_LAG_S:
+        with self._lock:
+            self.lateness.append(lateness)
+            if lateness > pace.wall_period:
+                self.overruns += 1
+            if lateness <= MAX_LAG_S:
+                return
             self.resyncs += 1
-            self.reanchor(pace.clock_ns)
+        self.reanchor(pace.clock_ns)
+
+    def lateness_values(self) -> list[float]:
+        """The recent lateness samples (s), oldest first (a copy)."""
+        with self._lock:
+            return [float(v) for v in self.lateness.values()]
 
 
 class Steppable(Protocol):
