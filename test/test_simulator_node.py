@@ -49,6 +49,7 @@ from drillstring_twin.nodes.interface import (
     STATE_QOS,
 )
 from drillstring_twin.nodes.simulator import SimulatorNode
+from drillstring_twin.nodes.simulator_inbox import QUEUE_LIMIT
 from drillstring_twin.nodes.simulator_pacing import PAUSED_POLL_S, PacedLoop
 
 SCALE = SIScale()
@@ -501,35 +502,46 @@ def test_model_parameters_status_carries_every_parameter_in_force(ros: Harness) 
     assert model_status() == {**expected, "mu_sb": repr(0.9)}
 
 
-def test_a_command_flood_into_a_paused_node_stays_bounded_and_counted(ros: Harness) -> None:
-    """The short version of bench/bench_flood.py: thousands of commands while paused."""
-    sim = ros.simulator(start_paused=True)
+def _flood(
+    ros: Harness, flood: int, spins: int, limit: int, dropped_key: str
+) -> tuple[int, dict[str, str]]:
+    """Publish commands on each topic (``spins`` executor passes after each pair, the queue
+    checked against ``limit``): ``flood`` pairs, and while running until the queue is full
+    plus ``flood`` more. Return how many pairs were sent, and the counters once every
+    command sent is accounted for: dropped (``dropped_key``), lost, or queued."""
+    sim = ros.sim
+    assert sim is not None
     ros.command(torque_nm=3000.0, wob_n=20000.0)  # first of each: sequence numbers known
-    flood = 2000
-    for k in range(flood):
+    k, extra = 0, flood
+    while extra > 0:
         ros.torque_pub.publish(Float64(data=3000.0 + 0.5 * k))
         ros.wob_pub.publish(Float64(data=20000.0 + k))
-        if k % 50 == 0:
+        k += 1
+        for _ in range(spins):
             ros.executor.spin_once(timeout_sec=0.0)
-            assert sim.queued_commands <= 2
+        assert sim.queued_commands <= limit
+        if sim.paused or sim.queued_commands == limit:
+            extra -= 1
+        assert k < 200_000, "the queue never filled"
+    flood = k
     total = 2 + 2 * flood
 
-    def counted() -> dict[str, str]:
-        return _values(sim.diagnostics())
+    def accounted() -> bool:
+        values = _values(sim.diagnostics())
+        return total == sum(
+            int(values[k]) for k in (dropped_key, "lost_commands", "queued_commands")
+        )
 
-    def accounted(values: dict[str, str]) -> int:
-        return sum(int(values[k]) for k in ("dropped_while_paused", "lost_commands",
-                                            "queued_commands"))
-
-    ros.spin_until(lambda: accounted(counted()) == total, timeout=30.0)
-    values = counted()
-    assert values["queued_commands"] == "2"  # the latest of each topic
+    ros.spin_until(accounted, timeout=30.0)
+    values = _values(sim.diagnostics())
     assert values["applied_commands"] == "0" and values["rejected_commands"] == "0"
-    assert values["dropped_queue_full"] == "0"
-    assert int(values["dropped_commands"]) == int(values["dropped_while_paused"]) > 0
-    ros.pause(False)
-    ros.steps(1)  # the first step after resume applies just the latest two
-    assert _values(sim.diagnostics())["applied_commands"] == "2"
+    assert int(values["dropped_commands"]) == int(values[dropped_key]) > 0
+    return flood, values
+
+
+def _assert_latest_commands_in_force(ros: Harness, flood: int) -> None:
+    """One step applies what was queued: the last command of each topic is in force."""
+    ros.steps(1)
     last_torque, last_wob = 3000.0 + 0.5 * (flood - 1), 20000.0 + flood - 1
     assert ros.joint_states[-1].effort[0] == last_torque
     ros.spin_until(lambda: len(ros.wrenches) == 1)
@@ -537,6 +549,26 @@ def test_a_command_flood_into_a_paused_node_stays_bounded_and_counted(ros: Harne
     mirror = ModelMirror(_rest())
     mirror.torque_nm, mirror.wob_n = last_torque, last_wob
     _assert_states_match(ros.joint_states, [mirror.step()])  # the state is intact
+
+
+def test_a_command_flood_into_a_paused_node_stays_bounded_and_counted(ros: Harness) -> None:
+    """The short version of bench/bench_flood.py: thousands of commands while paused."""
+    sim = ros.simulator(start_paused=True)
+    flood, values = _flood(ros, 2000, spins=0, limit=2, dropped_key="dropped_while_paused")
+    assert values["queued_commands"] == "2"  # the latest of each topic
+    assert values["dropped_queue_full"] == "0"
+    ros.pause(False)
+    _assert_latest_commands_in_force(ros, flood)  # the first step applies just those two
+    assert _values(sim.diagnostics())["applied_commands"] == "2"
+
+
+def test_a_command_flood_into_a_running_node_is_bounded_and_counted(ros: Harness) -> None:
+    sim = ros.simulator()
+    flood, values = _flood(ros, 200, spins=2, limit=QUEUE_LIMIT, dropped_key="dropped_queue_full")
+    assert values["queued_commands"] == str(QUEUE_LIMIT)  # full: the oldest gave way
+    assert values["dropped_while_paused"] == "0"
+    _assert_latest_commands_in_force(ros, flood)
+    assert _values(sim.diagnostics())["applied_commands"] == str(QUEUE_LIMIT)
 
 
 def test_a_second_simulator_of_the_same_name_is_reported(ros: Harness) -> None:
