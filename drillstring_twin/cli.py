@@ -11,10 +11,9 @@ import math
 import sys
 from collections.abc import Sequence
 
-from . import model
+from . import bag_cli, model
 from .analysis import cli as analysis_cli
 from .analysis import cli_regions
-from .bags import cli as bag_cli
 from .model import (
     INITIAL_STATES,
     DrillString,

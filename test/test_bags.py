@@ -24,7 +24,8 @@ from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from drillstring_twin.bags import BagError, BagWriter, TopicInfo, qos_profile, register_cli
+from drillstring_twin.bag_cli import register_cli
+from drillstring_twin.bags import BagError, BagWriter, TopicInfo, qos_profile
 from drillstring_twin.bags.info import bag_info
 from drillstring_twin.bags.metadata import INFINITE_NANOSECONDS
 from drillstring_twin.bags.plot import plot_bag
@@ -188,9 +189,13 @@ def test_repair_recovers_every_complete_chunk(bag: Path, tmp_path: Path, fractio
     report = repair_bag(damaged)
     assert report.scan.chunks == len(complete)
     assert report.topics.get("/joint_states", 0) == expected
-    if expected:
-        assert sequences(damaged) == list(range(expected))
-        assert bag_info(damaged).message_count == report.message_count
+    if not expected:  # nothing to recover: a failure, and nothing is touched
+        assert report.action == "unrecoverable" and not report.repaired
+        assert sorted(p.name for p in damaged.iterdir()) == ["good_0.mcap"]
+        assert storage.stat().st_size == cut
+        return
+    assert sequences(damaged) == list(range(expected))
+    assert bag_info(damaged).message_count == report.message_count
     assert (damaged / "good_0.mcap.damaged").stat().st_size == cut
     again = repair_bag(damaged)
     assert again.action == "none"

@@ -221,8 +221,8 @@ def test_replay_of_a_recorded_simulator_run_reproduces_it(
     import rclpy
     from std_msgs.msg import Float64
 
-    from drillstring_twin.bags.replay import replay_bag
     from drillstring_twin.nodes.interface import COMMAND_QOS
+    from drillstring_twin.nodes.replay import replay_bag
 
     bag = tmp_path / "sim"
     simulator_script = str(Path(sys.prefix) / "bin" / "simulator")

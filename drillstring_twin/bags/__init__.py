@@ -1,12 +1,13 @@
 """Bags of the twin's runs: rosbag2 directories with MCAP storage and Jazzy metadata.
 
 Writing (:class:`BagWriter`, used by the ``recorder`` node), repairing a bag whose
-recorder was killed, reading it back (info, plot, replay) and the ``drillstring-twin bag``
-subcommands (:func:`register_cli`). Nothing here imports ROS except the replay through the
-simulator node.
+recorder was killed and reading it back (info, plot, the replay plan). Storage only:
+nothing here imports rclpy, a ROS message package or :mod:`drillstring_twin.nodes`
+(test/test_bags.py checks). The ``drillstring-twin bag`` subcommands are in
+:mod:`drillstring_twin.bag_cli`; the replay through a simulator node is in
+:mod:`drillstring_twin.nodes.replay`.
 """
 
-from .cli import register_cli
 from .metadata import BagError, QosProfile, TopicInfo, qos_profile, read_metadata
 from .process import RecorderProcess
 from .repair import RepairReport, repair_bag
@@ -31,6 +32,5 @@ __all__ = [
     "TopicInfo",
     "qos_profile",
     "read_metadata",
-    "register_cli",
     "repair_bag",
 ]

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from .metadata import BagError
-from .reading import REGIME, find_connections, iterate, open_bag
+from .reading import REGIME, deserialize, find_connections, iterate, open_bag
 from .repair import find_storage_file
 
 
@@ -112,7 +112,7 @@ def bag_info(path: Path, verify: bool = True) -> BagInfo:
         for connection, log_ns, raw in iterate(reader, path, selected):
             counts[connection.id] += 1
             if connection.id in regime_connections:
-                value = str(reader.deserialize(raw, connection.msgtype).data)
+                value = str(deserialize(reader, path, connection, raw).data)
                 if not changes or changes[-1][1] != value:
                     changes.append((log_ns, value))
         if verify:
@@ -123,8 +123,12 @@ def bag_info(path: Path, verify: bool = True) -> BagInfo:
                         f"the bag's index says {connection.msgcount}; run "
                         f"`drillstring-twin bag repair {path}`"
                     )
-        start_ns, end_ns = int(reader.start_time), int(reader.end_time)
-        duration_s = max(0.0, (end_ns - start_ns) / 1e9) if reader.message_count else 0.0
+        message_count = int(reader.message_count)
+        # without messages rosbags reports an empty time range (start after end)
+        start_ns, end_ns = (
+            (int(reader.start_time), int(reader.end_time)) if message_count else (0, 0)
+        )
+        duration_s = max(0.0, (end_ns - start_ns) / 1e9)
         topics = [
             TopicSummary(
                 name=c.topic,
@@ -135,13 +139,12 @@ def bag_info(path: Path, verify: bool = True) -> BagInfo:
             )
             for c in sorted(reader.connections, key=lambda c: c.topic)
         ]
-        message_count = int(reader.message_count)
     storage = find_storage_file(path) if path.is_dir() else path
     chunks, compression = _chunk_summary(storage)
-    bounds = [t for t, _ in changes[1:]] + [end_ns]
+    ends = [t for t, _ in changes[1:]] + [end_ns] if changes else []
     regimes = [
         RegimeSpan(value, (t - start_ns) / 1e9, (stop - t) / 1e9)
-        for (t, value), stop in zip(changes, bounds, strict=True)
+        for (t, value), stop in zip(changes, ends, strict=True)
     ]
     return BagInfo(
         path=str(path),

@@ -101,7 +101,10 @@ def load_qos_profiles(text: str) -> list[QosProfile]:
     """Inverse of :func:`dump_qos_profiles`."""
     if not text.strip():
         return []
-    loaded = yaml.safe_load(text)
+    try:
+        loaded = yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        raise BagError(f"offered_qos_profiles is not valid YAML: {text[:80]!r}") from error
     if not isinstance(loaded, list) or not all(isinstance(item, dict) for item in loaded):
         raise BagError(f"offered_qos_profiles is not a list of profiles: {text[:80]!r}")
     return loaded
@@ -184,6 +187,8 @@ def read_metadata(bag_dir: Path) -> dict[str, Any]:
         loaded = yaml.safe_load(path.read_text(encoding="utf-8"))
     except OSError as error:
         raise BagError(f"cannot read {path}: {error.strerror}") from error
+    except UnicodeDecodeError as error:
+        raise BagError(f"{path} is not UTF-8 text ({error.reason} at byte {error.start})") from error
     except yaml.YAMLError as error:
         raise BagError(f"{path} is not valid YAML: {error}") from error
     if not isinstance(loaded, dict) or not isinstance(

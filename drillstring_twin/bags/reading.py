@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .metadata import METADATA_FILE, BagError
+from .metadata import METADATA_FILE, BagError, read_metadata
 from .writer import jazzy_typestore
 
 FloatArray = NDArray[np.float64]
@@ -28,6 +28,15 @@ REGIME = "regime"
 SURFACE_TORQUE_COMMAND = "cmd/surface_torque"
 WOB_COMMAND = "cmd/wob"
 DIAGNOSTICS = "/diagnostics"
+TOPIC_TYPES = {
+    JOINT_STATES: "sensor_msgs/msg/JointState",
+    BIT_TORQUE: "geometry_msgs/msg/WrenchStamped",
+    REGIME: "std_msgs/msg/String",
+    SURFACE_TORQUE_COMMAND: "std_msgs/msg/Float64",
+    WOB_COMMAND: "std_msgs/msg/Float64",
+    DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+}
+"""The message type the bag tools expect on each topic of the twin."""
 
 
 def _damaged(path: Path, error: BaseException) -> BagError:
@@ -50,6 +59,13 @@ def open_bag(path: Path) -> Iterator[Any]:
             f"{path} has no {METADATA_FILE}: the recording did not end cleanly (was the "
             f"recorder killed?). `drillstring-twin bag repair {path}` recovers it"
         )
+    if path.is_dir():
+        try:
+            read_metadata(path)
+        except BagError as error:
+            raise BagError(
+                f"{error}; `drillstring-twin bag repair {path}` rebuilds it from the MCAP file"
+            ) from error
     try:
         reader = AnyReader([path], default_typestore=jazzy_typestore())
         reader.open()
@@ -76,8 +92,22 @@ def iterate(reader: Any, path: Path, connections: list[Any] | None = None) -> It
         yield item
 
 
+def deserialize(reader: Any, path: Path, connection: Any, raw: bytes) -> Any:
+    """One message of ``connection``, with undecodable bytes reported as BagError."""
+    try:
+        return reader.deserialize(raw, connection.msgtype)
+    except Exception as error:  # rosbags raises several types for malformed messages
+        raise BagError(
+            f"{path}: a message on {connection.topic} cannot be decoded as "
+            f"{connection.msgtype} ({type(error).__name__}: {error}); the bag is corrupt"
+        ) from error
+
+
 def find_connections(reader: Any, name: str, namespace: str | None = None) -> list[Any]:
-    """The connections of topic ``name`` (relative, or absolute when it starts with '/')."""
+    """The connections of topic ``name`` (relative, or absolute when it starts with '/').
+
+    BagError if they do not carry the type of :data:`TOPIC_TYPES` (for the twin's topics).
+    """
     if name.startswith("/"):
         wanted = {name}
     elif namespace is not None:
@@ -89,7 +119,15 @@ def find_connections(reader: Any, name: str, namespace: str | None = None) -> li
             f"the bag holds several {name} topics ({', '.join(sorted(wanted))}); "
             "choose one with --namespace"
         )
-    return [c for c in reader.connections if c.topic in wanted]
+    found = [c for c in reader.connections if c.topic in wanted]
+    expected = TOPIC_TYPES.get(name)
+    for connection in found:
+        if expected is not None and connection.msgtype != expected:
+            raise BagError(
+                f"{connection.topic} carries {connection.msgtype}, not {expected}; "
+                "the bag tools read the twin's topics only"
+            )
+    return found
 
 
 def _stamp_seconds(message: Any) -> float:
@@ -150,13 +188,21 @@ def read_joint_states(reader: Any, path: Path, namespace: str | None = None) -> 
     log, stamps, rows = [], [], []
     names: list[str] | None = None
     for connection, log_ns, raw in iterate(reader, path, connections):
-        message = reader.deserialize(raw, connection.msgtype)
+        message = deserialize(reader, path, connection, raw)
         if names is None:
             names = list(message.name)
         elif list(message.name) != names:
             raise BagError(
                 f"the joints of {connection.topic} change during the bag (a pipe was added or "
                 "removed); this is not supported by the bag tools yet"
+            )
+        if not len(message.position) == len(message.velocity) == len(message.effort) == len(
+            names
+        ):
+            raise BagError(
+                f"{path}: a {connection.topic} message has {len(names)} names but "
+                f"{len(message.position)} positions, {len(message.velocity)} velocities and "
+                f"{len(message.effort)} efforts; the bag tools need one of each per joint"
             )
         log.append(log_ns)
         stamps.append(_stamp_seconds(message))
@@ -180,7 +226,7 @@ def read_bit_torque(reader: Any, path: Path, namespace: str | None = None) -> Wr
         raise BagError(f"{path} has no {BIT_TORQUE} topic")
     log, stamps, torque, force = [], [], [], []
     for connection, log_ns, raw in iterate(reader, path, connections):
-        message = reader.deserialize(raw, connection.msgtype)
+        message = deserialize(reader, path, connection, raw)
         log.append(log_ns)
         stamps.append(_stamp_seconds(message))
         torque.append(message.wrench.torque.z)
@@ -198,7 +244,7 @@ def read_scalar(reader: Any, path: Path, name: str, namespace: str | None = None
     log, values = [], []
     for connection, log_ns, raw in iterate(reader, path, find_connections(reader, name, namespace)):
         log.append(log_ns)
-        values.append(reader.deserialize(raw, connection.msgtype).data)
+        values.append(deserialize(reader, path, connection, raw).data)
     return ScalarSeries(np.asarray(log, dtype=np.int64), np.asarray(values, dtype=float))
 
 
@@ -207,7 +253,7 @@ def read_regimes(reader: Any, path: Path, namespace: str | None = None) -> list[
     changes: list[tuple[int, str]] = []
     connections = find_connections(reader, REGIME, namespace)
     for connection, log_ns, raw in iterate(reader, path, connections):
-        value = str(reader.deserialize(raw, connection.msgtype).data)
+        value = str(deserialize(reader, path, connection, raw).data)
         if not changes or changes[-1][1] != value:
             changes.append((log_ns, value))
     return changes
@@ -217,7 +263,7 @@ def read_diagnostic_values(reader: Any, path: Path, keys: set[str]) -> dict[str,
     """The last value of each of ``keys`` found in any status of ``/diagnostics``."""
     found: dict[str, str] = {}
     for connection, _, raw in iterate(reader, path, find_connections(reader, DIAGNOSTICS)):
-        for status in reader.deserialize(raw, connection.msgtype).status:
+        for status in deserialize(reader, path, connection, raw).status:
             for item in status.values:
                 if item.key in keys:
                     found[item.key] = item.value

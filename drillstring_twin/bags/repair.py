@@ -4,19 +4,27 @@ The MCAP file of such a bag ends in the middle of a record and has no summary, a
 has no ``metadata.yaml``. The scan below frames records itself (opcode, length, payload),
 takes every record that is whole and valid (a chunk must decompress to its stated size,
 match its CRC and refer only to known schemas and channels), stops at the first that is
-not, and the messages found are rewritten into a valid MCAP file; then ``metadata.yaml``
-is rebuilt from the channels and counts. The damaged file is kept next to it.
+not, and the messages found are rewritten into a valid MCAP file, one chunk for each chunk
+recovered (so a later cut loses one chunk, not everything); then ``metadata.yaml`` is
+rebuilt from the channels and counts.
+
+Nothing is ever overwritten: the damaged file is kept next to the repaired one as
+``<name>.mcap.damaged`` or, if that exists (an earlier repair), the first free
+``<name>.mcap.damaged.<k>`` (k = 1, 2, ...); a ``metadata.yaml`` that is replaced is kept
+the same way. A damaged file from which no message can be recovered is left as it is.
 """
 
 from __future__ import annotations
 
+import os
 import struct
+import tempfile
 import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
@@ -34,7 +42,7 @@ from .metadata import (
     read_metadata,
     write_metadata,
 )
-from .writer import DEFAULT_CHUNK_SIZE, finish_bag, message_definition, start_mcap
+from .writer import DEFAULT_CHUNK_SIZE, close_mcap, message_definition, start_mcap
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 DAMAGED_SUFFIX = ".damaged"
@@ -203,10 +211,17 @@ def _topic_info(schema: Schema, channel: Channel) -> TopicInfo:
 
 
 class _Rewriter:
-    """Copies valid records into a new MCAP file, started at the first record."""
+    """Copies valid records into a new MCAP file, started at the first record.
 
-    def __init__(self, path: Path) -> None:
-        self.path = path
+    Each recovered chunk becomes a chunk of its own (smaller ones if it held more than
+    DEFAULT_CHUNK_SIZE bytes); records found outside chunks are gathered into chunks of
+    up to that size.
+    """
+
+    def __init__(self, bag_dir: Path, storage_name: str) -> None:
+        handle, name = tempfile.mkstemp(prefix=f".{storage_name}.", suffix=".repair", dir=bag_dir)
+        os.close(handle)
+        self.path = Path(name)
         self.stream: BinaryIO | None = None
         self.writer: Writer | None = None
         self.schemas: dict[int, tuple[int, Schema]] = {}
@@ -234,6 +249,8 @@ class _Rewriter:
                 count.message_count += 1
                 self.start_ns = min(self.start_ns, record.log_time)
                 self.end_ns = max(self.end_ns, record.log_time)
+        if compression is not None:
+            writer.flush()  # type: ignore[no-untyped-call]  # closes the chunk
 
     def open_writer(self, compression: str) -> Writer:
         """The writer, started with ``compression`` if this is the first use."""
@@ -246,10 +263,26 @@ class _Rewriter:
     def counts(self) -> list[TopicCount]:
         return [count for _, count in self.channels.values()]
 
+    @property
+    def message_count(self) -> int:
+        return sum(count.message_count for count in self.counts)
+
+    def finish(self, storage_name: str) -> dict[str, Any]:
+        """Close the new MCAP file; its ``metadata.yaml`` content."""
+        writer = self.open_writer("none")
+        assert self.stream is not None
+        information = bag_metadata(storage_name, self.counts, self.start_ns, self.end_ns)
+        close_mcap(writer, self.stream, information)
+        return information
+
     def discard(self) -> None:
         if self.stream is not None:
             self.stream.close()
         self.path.unlink(missing_ok=True)
+
+
+REPAIRED = ("none", "metadata", "rewritten")
+"""Actions after which the bag reads; "unrecoverable" (nothing recovered) is a failure."""
 
 
 @dataclass
@@ -259,11 +292,39 @@ class RepairReport:
     bag: Path
     storage_path: Path
     scan: ScanResult
-    action: str  # "none", "metadata" (rebuilt metadata.yaml only) or "rewritten"
-    damaged_copy: Path | None
+    # "none" (bag and metadata.yaml fine), "metadata" (rebuilt metadata.yaml only),
+    # "rewritten" (recovered chunks written anew) or "unrecoverable" (no message recovered;
+    # nothing was changed)
+    action: str
+    damaged_copy: Path | None  # where the damaged MCAP file is kept (action "rewritten")
+    metadata_copy: Path | None  # where a replaced metadata.yaml is kept
     message_count: int
     duration_ns: int
     topics: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def repaired(self) -> bool:
+        """True if the bag can be read now (the command's exit code 0)."""
+        return self.action in REPAIRED
+
+    def as_dict(self) -> dict[str, Any]:
+        """The report as JSON-ready values."""
+        return {
+            "bag": str(self.bag),
+            "storage_file": str(self.storage_path),
+            "action": self.action,
+            "repaired": self.repaired,
+            "file_bytes": self.scan.file_bytes,
+            "valid_bytes": self.scan.valid_bytes,
+            "complete_chunks": self.scan.chunks,
+            "file_intact": self.scan.summary_intact,
+            "damage": self.scan.reason or None,
+            "damaged_copy": None if self.damaged_copy is None else str(self.damaged_copy),
+            "metadata_copy": None if self.metadata_copy is None else str(self.metadata_copy),
+            "message_count": self.message_count,
+            "duration_s": self.duration_ns / 1e9,
+            "topics": dict(self.topics),
+        }
 
     def describe(self) -> str:
         """A few lines for the command line."""
@@ -287,9 +348,15 @@ class RepairReport:
             lines.append("  metadata.yaml agrees with the file: nothing to repair")
         elif self.action == "metadata":
             lines.append(f"  rebuilt {METADATA_FILE}")
-        else:
+        elif self.action == "rewritten":
             lines.append(f"  rewrote {self.storage_path.name} and {METADATA_FILE}")
             lines.append(f"  the damaged original is kept as {self.damaged_copy}")
+        else:
+            lines.append(
+                "  no message could be recovered; the bag is left as it was (nothing written)"
+            )
+        if self.metadata_copy is not None:
+            lines.append(f"  the previous {METADATA_FILE} is kept as {self.metadata_copy}")
         return "\n".join(lines)
 
 
@@ -298,10 +365,14 @@ def find_storage_file(bag_dir: Path) -> Path:
     if not bag_dir.is_dir():
         raise BagError(f"{bag_dir} is not a bag directory")
     try:
-        names = read_metadata(bag_dir).get("relative_file_paths") or []
+        names = read_metadata(bag_dir).get("relative_file_paths")
     except BagError:
-        names = []
-    candidates = [bag_dir / str(name) for name in names if (bag_dir / str(name)).is_file()]
+        names = None
+    if not isinstance(names, list):
+        names = []  # missing or garbled: fall back to the directory listing
+    candidates = [
+        bag_dir / name for name in names if isinstance(name, str) and (bag_dir / name).is_file()
+    ]
     if not candidates:
         candidates = sorted(path for path in bag_dir.glob("*.mcap") if path.is_file())
     if not candidates:
@@ -311,56 +382,97 @@ def find_storage_file(bag_dir: Path) -> Path:
     return candidates[0]
 
 
-def _metadata_agrees(bag_dir: Path, message_count: int) -> bool:
+def keep_copy(path: Path, suffix: str = DAMAGED_SUFFIX) -> Path:
+    """Hard-link ``path`` to the first free ``<path><suffix>[.k]``; never overwrites a file."""
+    for index in range(10_000):
+        backup = path.with_name(path.name + suffix + (f".{index}" if index else ""))
+        try:
+            os.link(path, backup)  # fails if backup exists
+        except FileExistsError:
+            continue
+        except OSError as error:
+            raise BagError(f"cannot keep a copy of {path} as {backup}: {error.strerror}") from error
+        return backup
+    raise BagError(f"{path}: {suffix} copies 1 to 9999 all exist; move some away")
+
+
+def _metadata_agrees(bag_dir: Path, storage_name: str, topics: dict[str, int]) -> bool:
+    """Whether metadata.yaml names the file and holds its topics with their counts."""
     try:
-        return int(read_metadata(bag_dir).get("message_count", -1)) == message_count
-    except (BagError, TypeError, ValueError):
+        information = read_metadata(bag_dir)
+        listed = {
+            str(item["topic_metadata"]["name"]): int(item["message_count"])
+            for item in information["topics_with_message_count"]
+        }
+        return (
+            information.get("relative_file_paths") == [storage_name]
+            and int(information["message_count"]) == sum(topics.values())
+            and listed == topics
+        )
+    except (BagError, KeyError, TypeError, ValueError):
         return False
 
 
+def _replace_metadata(bag_dir: Path, information: dict[str, Any]) -> Path | None:
+    """Write metadata.yaml, first keeping any existing one; the copy's path, if any."""
+    existing = bag_dir / METADATA_FILE
+    kept = keep_copy(existing) if existing.is_file() else None
+    write_metadata(bag_dir, information)
+    return kept
+
+
+def _scan(storage: Path, rewriter: _Rewriter) -> ScanResult:
+    with storage.open("rb") as stream:
+        scanner = McapScanner(stream, storage.stat().st_size)
+        for compression, records in scanner.units():
+            rewriter.take(compression, records)
+    return scanner.result
+
+
 def repair_bag(bag_dir: Path) -> RepairReport:
-    """Recover every complete chunk of a bag's MCAP file and rebuild its ``metadata.yaml``."""
+    """Recover every complete chunk of a bag's MCAP file and rebuild its ``metadata.yaml``.
+
+    BagError if the directory is not a bag or its file is not MCAP; a report with action
+    "unrecoverable" (and nothing changed) if no message can be recovered.
+    """
     storage = find_storage_file(bag_dir)
-    rewriter = _Rewriter(storage.with_name(storage.name + ".repair"))
+    rewriter = _Rewriter(bag_dir, storage.name)
     try:
-        with storage.open("rb") as stream:
-            scanner = McapScanner(stream, storage.stat().st_size)
-            for compression, records in scanner.units():
-                rewriter.take(compression, records)
+        scan = _scan(storage, rewriter)
+        topics = {count.topic.name: count.message_count for count in rewriter.counts}
+        damaged: Path | None = None
+        metadata_copy: Path | None = None
+        if scan.summary_intact:
+            rewriter.discard()
+            if _metadata_agrees(bag_dir, storage.name, topics):
+                action = "none"
+            else:
+                action = "metadata"
+                information = bag_metadata(
+                    storage.name, rewriter.counts, rewriter.start_ns, rewriter.end_ns
+                )
+                metadata_copy = _replace_metadata(bag_dir, information)
+        elif rewriter.message_count == 0:
+            rewriter.discard()
+            action = "unrecoverable"
+        else:
+            action = "rewritten"
+            information = rewriter.finish(storage.name)
+            damaged = keep_copy(storage)
+            rewriter.path.replace(storage)  # atomic; the original lives on as `damaged`
+            metadata_copy = _replace_metadata(bag_dir, information)
     except BaseException:
         rewriter.discard()
         raise
-    scan = scanner.result
-    counts = rewriter.counts
-    message_count = sum(count.message_count for count in counts)
-    damaged: Path | None = None
-    if scan.summary_intact:
-        rewriter.discard()
-        if _metadata_agrees(bag_dir, message_count):
-            action = "none"
-        else:
-            action = "metadata"
-            write_metadata(
-                bag_dir, bag_metadata(storage.name, counts, rewriter.start_ns, rewriter.end_ns)
-            )
-    else:
-        action = "rewritten"
-        writer = rewriter.open_writer("none")
-        assert rewriter.stream is not None
-        damaged = storage.with_name(storage.name + DAMAGED_SUFFIX)
-        finish_bag(
-            writer, rewriter.stream, bag_dir, storage.name, counts, rewriter.start_ns,
-            rewriter.end_ns,
-        )
-        storage.replace(damaged)
-        rewriter.path.replace(storage)
+    message_count = rewriter.message_count
     return RepairReport(
         bag=bag_dir,
         storage_path=storage,
         scan=scan,
         action=action,
         damaged_copy=damaged,
+        metadata_copy=metadata_copy,
         message_count=message_count,
         duration_ns=max(0, rewriter.end_ns - rewriter.start_ns) if message_count else 0,
-        topics={count.topic.name: count.message_count for count in counts},
+        topics=topics,
     )

@@ -1,35 +1,33 @@
-"""``drillstring-twin bag replay``: drive a fresh simulator with a bag's commands; compare.
+"""The bag side of ``drillstring-twin bag replay``: a recorded run reduced to a replay plan.
 
-A :class:`~drillstring_twin.nodes.simulator.SimulatorNode` runs in this process at
-real-time factor 0 and is stepped explicitly (``step_once``), so the replay is
-deterministic. The recorded commands (``cmd/surface_torque``, ``cmd/wob``) go to it over
-its own subscriptions, each before the step in which the recorded simulator applied it:
-the step of the first ``joint_states`` message the recorder received after the command,
-corrected by a step when the applied values the simulator published (the table effort of
-``joint_states``, the WOB of ``bit_torque``) show it took effect one step off. The
-replayed ``joint_states`` are compared with the recorded ones at the same simulated time.
+No ROS here: :func:`read_replay_plan` reads the recorded states and commands and works out
+at which simulator step each command took effect; :mod:`drillstring_twin.nodes.replay`
+drives a fresh simulator node with the plan and compares.
 
-What the bag does not hold is taken from the simulator's defaults, except: the number of
-pipes (the joint names), the publish rate (the stamps), the commands in force at the first
-recorded state (its table effort and the WOB of ``bit_torque``) and the initial state
-(whichever of rest, rotating and sticking reproduces the first recorded state best).
-The replay runs in a private namespace without ``/clock``, so a twin running on the same
-ROS domain neither disturbs it nor sees it.
+The step of a command is the step of the first ``joint_states`` message the recorder
+received after it, corrected by a step when the applied values the simulator published
+(the table effort of ``joint_states``, the WOB of ``bit_torque``) show it took effect one
+step off. What the bag does not hold is left to the simulator's defaults, except: the
+number of pipes (the joint names), the publish rate (the stamps) and the commands in force
+at the first recorded state (its table effort and the WOB of ``bit_torque``).
 """
 
 from __future__ import annotations
 
-import os
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
+
+from drillstring_twin.model import ParameterError
+from drillstring_twin.model.pipes import pipe_count
 
 from .metadata import BagError
 from .reading import (
     SURFACE_TORQUE_COMMAND,
     WOB_COMMAND,
+    FloatArray,
+    IntArray,
     JointSeries,
     ScalarSeries,
     WrenchSeries,
@@ -39,80 +37,36 @@ from .reading import (
     read_scalar,
 )
 
-INITIAL_STATES = ("rest", "rotating", "sticking")
-DELIVERY_TIMEOUT_S = 5.0
+Command = tuple[str, float]
+"""``("surface_torque", N m)`` or ``("wob", N)``."""
 
 
 @dataclass
-class ReplayResult:
-    """How far the replayed joint states are from the recorded ones."""
-
-    bag: str
-    engine: str
-    samples_compared: int
-    steps: int
-    publish_rate_hz: float
-    initial_state: str
-    initial_surface_torque_nm: float
-    initial_wob_n: float
-    commands_fed: int
-    commands_before_first_state: int
-    commands_after_last_state: int
-    commands_rejected: int  # refused by the simulator's validation, as they were when recorded
-    command_mismatch_steps: int  # steps where replay and recording applied different commands
-    max_speed_error: float  # rad/s, over all joints and samples
-    rms_speed_error: float
-    max_angle_error: float  # rad
-    max_speed_error_by_joint: dict[str, float] = field(default_factory=dict)
-    notes: list[str] = field(default_factory=list)
-
-    def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-    def describe(self) -> str:
-        """The text ``bag replay`` prints."""
-        lines = [
-            f"replay of {self.bag} through {self.engine}",
-            f"  {self.steps} steps at {self.publish_rate_hz:g} Hz (simulated), "
-            f"{self.samples_compared} recorded states compared",
-            f"  initial state {self.initial_state!r}, commands at start "
-            f"{self.initial_surface_torque_nm:g} N m, {self.initial_wob_n:g} N",
-            f"  commands fed: {self.commands_fed} (before the first recorded state: "
-            f"{self.commands_before_first_state}, after the last: "
-            f"{self.commands_after_last_state}; rejected as invalid: {self.commands_rejected})",
-            f"  steps where the applied command differs from the recording: "
-            f"{self.command_mismatch_steps}",
-            f"  joint speed difference: max {self.max_speed_error:.6g} rad/s, "
-            f"RMS {self.rms_speed_error:.6g} rad/s",
-            f"  joint angle difference: max {self.max_angle_error:.6g} rad",
-            "  max speed difference by joint: "
-            + ", ".join(f"{k} {v:.3g}" for k, v in self.max_speed_error_by_joint.items()),
-        ]
-        lines += [f"  note: {note}" for note in self.notes]
-        return "\n".join(lines)
-
-
-@dataclass
-class _Plan:
+class ReplayPlan:
     """The recorded run reduced to what the replay needs."""
 
-    joints: JointSeries
-    steps: np.ndarray  # simulator step index of each recorded state
+    joints: JointSeries  # the recorded states the replay is compared with
+    n_pipes: int
+    steps: IntArray  # simulator step index of each recorded state
     period_ns: int
     initial_torque: float
     initial_wob: float
-    recorded_wob: np.ndarray  # WOB applied at each recorded state (nan if unknown)
-    commands: dict[int, list[tuple[str, float]]]  # step -> commands to queue before it
+    recorded_wob: FloatArray  # WOB applied at each recorded state (nan if unknown)
+    commands: dict[int, list[Command]]  # step -> commands to queue before it
     before_first: int
     after_last: int
     notes: list[str]
+
+    @property
+    def publish_rate_hz(self) -> float:
+        return 1e9 / self.period_ns
 
 
 def _pairs(series: ScalarSeries) -> tuple[list[int], list[float]]:
     return series.log_ns.tolist(), series.value.tolist()
 
 
-def _effect_index(applied: np.ndarray, value: float, guess: int) -> int:
+def _effect_index(applied: FloatArray, value: float, guess: int) -> int:
     """The recorded sample at which a command took effect.
 
     ``guess`` is the first sample the recorder received after the command. The simulator
@@ -127,13 +81,23 @@ def _effect_index(applied: np.ndarray, value: float, guess: int) -> int:
     return guess
 
 
-def _plan(
+def _stamps_ns(stamp_s: FloatArray) -> IntArray:
+    return np.rint(stamp_s * 1e9).astype(np.int64)
+
+
+def plan_replay(
     joints: JointSeries, wrench: WrenchSeries, torque: ScalarSeries, wob: ScalarSeries
-) -> _Plan:
+) -> ReplayPlan:
+    """The plan of a recorded run; BagError if the recording cannot be replayed."""
+    try:
+        n_pipes = pipe_count(joints.names)
+    except ParameterError as error:
+        raise BagError(f"joint_states: {error}") from error
+    if not (np.all(np.isfinite(joints.stamp_s)) and np.all(np.isfinite(wrench.stamp_s))):
+        raise BagError("joint_states or bit_torque has a stamp that is not a finite time")
     notes = []
-    wrench_stamps = np.rint(wrench.stamp_s * 1e9).astype(np.int64).tolist()
-    by_stamp = dict(zip(wrench_stamps, wrench.force_z, strict=True))
-    known = [int(s) in by_stamp for s in np.rint(joints.stamp_s * 1e9).astype(np.int64)]
+    by_stamp = dict(zip(_stamps_ns(wrench.stamp_s).tolist(), wrench.force_z, strict=True))
+    known = [int(s) in by_stamp for s in _stamps_ns(joints.stamp_s)]
     if not any(known):
         raise BagError("no bit_torque message has the stamp of a joint_states message")
     first = known.index(True)
@@ -143,7 +107,7 @@ def _plan(
             f"the first {first} joint_states have no bit_torque with their stamp (the recorder "
             "subscribed to bit_torque later); the replay starts after them"
         )
-    stamps_ns = np.rint(joints.stamp_s * 1e9).astype(np.int64)
+    stamps_ns = _stamps_ns(joints.stamp_s)
     if stamps_ns.size < 2 or np.any(np.diff(stamps_ns) <= 0):
         raise BagError(
             "joint_states stamps do not increase (was the simulator reset or run with "
@@ -166,7 +130,7 @@ def _plan(
         + [(int(t), 1, "wob", float(v)) for t, v in zip(*_pairs(wob), strict=True)]
     )
     applied = {"surface_torque": joints.effort[:, 0], "wob": recorded_wob}
-    commands: dict[int, list[tuple[str, float]]] = {}
+    commands: dict[int, list[Command]] = {}
     before_first = after_last = 0
     for log_ns, _, kind, value in merged:
         guess = int(np.searchsorted(joints.log_ns, log_ns, side="right"))
@@ -177,8 +141,9 @@ def _plan(
             after_last += 1
         else:
             commands.setdefault(int(steps[index]), []).append((kind, value))
-    return _Plan(
+    return ReplayPlan(
         joints=joints,
+        n_pipes=n_pipes,
         steps=steps,
         period_ns=period_ns,
         initial_torque=float(joints.effort[0, 0]),
@@ -191,235 +156,11 @@ def _plan(
     )
 
 
-class _Harness:
-    """A fresh simulator node plus a helper node that commands it and listens to it."""
-
-    def __init__(self, context: Any, namespace: str, parameters: dict[str, Any]) -> None:
-        from geometry_msgs.msg import WrenchStamped
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
-        from rclpy.parameter import Parameter
-        from sensor_msgs.msg import JointState
-        from std_msgs.msg import Float64
-
-        from drillstring_twin.nodes import interface
-        from drillstring_twin.nodes.simulator import SimulatorNode
-        from drillstring_twin.nodes.simulator_settings import PARAMETER_SPECS, SimulatorSettings
-
-        private = [
-            "--ros-args", "-r", f"__ns:={namespace}",
-            "-r", f"{interface.CLOCK_TOPIC}:={namespace}/clock",
-            "-r", f"{interface.DIAGNOSTICS_TOPIC}:={namespace}/diagnostics",
-        ]  # fmt: skip
-        # the simulator's own validation tells which commands it will queue and which refuse
-        self._settings = SimulatorSettings.from_values(
-            {**{name: spec.default for name, spec in PARAMETER_SPECS.items()}, **parameters}
-        )
-        self.rejected = 0
-        self.simulator = SimulatorNode(
-            context=context,
-            cli_args=private,
-            parameter_overrides=[Parameter(k, value=v) for k, v in parameters.items()],
-        )
-        self.helper = Node("drillstring_replay", context=context, cli_args=private)
-        self.executor = SingleThreadedExecutor(context=context)
-        self.executor.add_node(self.simulator)
-        self.executor.add_node(self.helper)
-        self._float64 = Float64
-        self.publishers = {
-            "surface_torque": self.helper.create_publisher(
-                Float64, interface.SURFACE_TORQUE_TOPIC, interface.COMMAND_QOS
-            ),
-            "wob": self.helper.create_publisher(
-                Float64, interface.WOB_TOPIC, interface.COMMAND_QOS
-            ),
-        }
-        self.states: dict[int, tuple[Any, Any, Any]] = {}
-        self.wobs: dict[int, float] = {}
-
-        def on_joints(message: Any) -> None:
-            stamp = message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
-            self.states[stamp] = (message.position, message.velocity, message.effort)
-
-        def on_wrench(message: Any) -> None:
-            stamp = message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
-            self.wobs[stamp] = message.wrench.force.z
-
-        self.helper.create_subscription(
-            JointState, interface.JOINT_STATES_TOPIC, on_joints, interface.STATE_QOS
-        )
-        self.helper.create_subscription(
-            WrenchStamped, interface.BIT_TORQUE_TOPIC, on_wrench, interface.STATE_QOS
-        )
-        self._wait(
-            lambda: all(p.get_subscription_count() > 0 for p in self.publishers.values())
-            and self.helper.count_publishers(f"{namespace}/{interface.JOINT_STATES_TOPIC}") > 0
-            and self.helper.count_publishers(f"{namespace}/{interface.BIT_TORQUE_TOPIC}") > 0,
-            "the replay nodes did not discover each other",
-        )
-
-    def _wait(self, done: Any, failure: str) -> None:
-        import time
-
-        deadline = time.monotonic() + DELIVERY_TIMEOUT_S
-        while not done():
-            if time.monotonic() > deadline:
-                raise BagError(f"replay: {failure} within {DELIVERY_TIMEOUT_S} s")
-            self.executor.spin_once(timeout_sec=0.01)
-
-    def command(self, commands: list[tuple[str, float]]) -> None:
-        """Send ``commands`` in order; wait until the simulator has queued the valid ones."""
-        valid = [self._settings.command_refusal(kind, value) is None for kind, value in commands]
-        self.rejected += valid.count(False)
-        target = self.simulator.queued_commands + valid.count(True)
-        for kind, value in commands:
-            self.publishers[kind].publish(self._float64(data=value))
-        self._wait(
-            lambda: self.simulator.queued_commands >= target,
-            "the simulator did not receive the commands",
-        )
-
-    def step(self, stamp_ns: int, keep: bool) -> None:
-        """One simulator step; with ``keep``, wait for its joint_states and bit_torque."""
-        if not self.simulator.step_once():
-            raise BagError(f"replay: the model refused the step to t = {stamp_ns / 1e9:.3f} s")
-        if keep:
-            self._wait(
-                lambda: stamp_ns in self.states and stamp_ns in self.wobs,
-                f"the replayed state at t = {stamp_ns / 1e9:.3f} s did not arrive",
-            )
-        else:
-            self.executor.spin_once(timeout_sec=0.0)
-            self.states.clear()
-            self.wobs.clear()
-
-    def destroy(self) -> None:
-        self.executor.shutdown()
-        self.simulator.destroy_node()
-        self.helper.destroy_node()
-
-
-def _parameters(plan: _Plan, initial_state: str) -> dict[str, Any]:
-    rate = 1e9 / plan.period_ns
-    return {
-        "n_pipes": len(plan.joints.names) - 3,
-        "publish_rate_hz": rate,
-        "real_time_factor": 0.0,
-        "publish_clock": False,
-        "initial_state": initial_state,
-        "initial_surface_torque_nm": plan.initial_torque,
-        "initial_wob_n": plan.initial_wob,
-        "regime_update_hz": min(10.0, rate),
-    }
-
-
-def _start(context: Any, namespace: str, plan: _Plan) -> tuple[_Harness, str, list[str]]:
-    """The harness whose initial state best reproduces the first recorded state."""
-    from rclpy.exceptions import ParameterException
-
-    from drillstring_twin.model import ParameterError
-
-    first = int(plan.steps[0])
-    best: tuple[float, _Harness, str] | None = None
-    notes = []
-    for candidate in INITIAL_STATES:
-        try:
-            harness = _Harness(context, f"{namespace}_{candidate}", _parameters(plan, candidate))
-        except (ParameterError, ParameterException) as error:
-            notes.append(f"initial state {candidate!r} is not possible here: {error}")
-            continue
-        for step in range(1, first + 1):
-            harness.step(step * plan.period_ns, keep=step == first)
-        velocity = np.asarray(harness.states[first * plan.period_ns][1])
-        difference = float(np.max(np.abs(velocity - plan.joints.velocity[0])))
-        if best is None or difference < best[0]:
-            if best is not None:
-                best[1].destroy()
-            best = (difference, harness, candidate)
-        else:
-            harness.destroy()
-    if best is None:
-        raise BagError("replay: the simulator accepts none of the initial states")
-    return best[1], best[2], notes
-
-
-def replay_bag(path: Path, namespace: str | None = None) -> ReplayResult:
-    """Replay the commands of bag ``path`` through a fresh simulator; compare the states."""
+def read_replay_plan(path: Path, namespace: str | None = None) -> ReplayPlan:
+    """Read bag ``path`` and plan its replay (BagError if it cannot be read or replayed)."""
     with open_bag(path) as reader:
         joints = read_joint_states(reader, path, namespace)
         wrench = read_bit_torque(reader, path, namespace)
         torque = read_scalar(reader, path, SURFACE_TORQUE_COMMAND, namespace)
         wob = read_scalar(reader, path, WOB_COMMAND, namespace)
-    plan = _plan(joints, wrench, torque, wob)
-    joints = plan.joints
-
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    import rclpy
-    from rclpy.utilities import try_shutdown
-
-    context = rclpy.context.Context()
-    rclpy.init(context=context)
-    try:
-        harness, initial_state, notes = _start(context, f"/drillstring_replay_{os.getpid()}", plan)
-        try:
-            replayed_velocity, replayed_position, mismatches = _run(harness, plan)
-            rejected = harness.rejected
-        finally:
-            harness.destroy()
-    finally:
-        try_shutdown(context=context)
-    speed_error = np.abs(replayed_velocity - joints.velocity)
-    return ReplayResult(
-        bag=str(path),
-        engine="the simulator node (in this process, real-time factor 0, stepped explicitly)",
-        samples_compared=int(joints.velocity.shape[0]),
-        steps=int(plan.steps[-1]),
-        publish_rate_hz=1e9 / plan.period_ns,
-        initial_state=initial_state,
-        initial_surface_torque_nm=plan.initial_torque,
-        initial_wob_n=plan.initial_wob,
-        commands_fed=sum(len(c) for c in plan.commands.values()),
-        commands_before_first_state=plan.before_first,
-        commands_after_last_state=plan.after_last,
-        commands_rejected=rejected,
-        command_mismatch_steps=mismatches,
-        max_speed_error=float(speed_error.max()),
-        rms_speed_error=float(np.sqrt(np.mean(speed_error**2))),
-        max_angle_error=float(np.max(np.abs(replayed_position - joints.position))),
-        max_speed_error_by_joint={
-            name: float(speed_error[:, i].max()) for i, name in enumerate(joints.names)
-        },
-        notes=plan.notes + notes,
-    )
-
-
-def _run(harness: _Harness, plan: _Plan) -> tuple[np.ndarray, np.ndarray, int]:
-    """Step from the first recorded state to the last; the replayed samples and mismatches."""
-    joints = plan.joints
-    recorded = {int(step): i for i, step in enumerate(plan.steps)}
-    velocity = np.full_like(joints.velocity, np.nan)
-    position = np.full_like(joints.position, np.nan)
-    mismatches = 0
-
-    def take(step: int, index: int) -> None:
-        nonlocal mismatches
-        stamp = step * plan.period_ns
-        replay_position, replay_velocity, replay_effort = harness.states.pop(stamp)
-        replay_wob = harness.wobs.pop(stamp)
-        position[index] = replay_position
-        velocity[index] = replay_velocity
-        recorded_wob = plan.recorded_wob[index]
-        if replay_effort[0] != joints.effort[index, 0] or (
-            not np.isnan(recorded_wob) and replay_wob != recorded_wob
-        ):
-            mismatches += 1
-
-    take(int(plan.steps[0]), 0)
-    for step in range(int(plan.steps[0]) + 1, int(plan.steps[-1]) + 1):
-        if step in plan.commands:
-            harness.command(plan.commands[step])
-        index = recorded.get(step)
-        harness.step(step * plan.period_ns, keep=index is not None)
-        if index is not None:
-            take(step, index)
-    return velocity, position, mismatches
+    return plan_replay(joints, wrench, torque, wob)

@@ -84,6 +84,15 @@ def start_mcap(stream: BinaryIO, compression: str, chunk_size: int) -> Writer:
     return writer
 
 
+def close_mcap(writer: Writer, stream: BinaryIO, information: dict[str, Any]) -> None:
+    """Close the MCAP file with rosbag2's metadata record (``information``) in it."""
+    writer.add_metadata(
+        ROSBAG2_METADATA_RECORD, {"serialized_metadata": dump_metadata(information)}
+    )
+    writer.finish()  # type: ignore[no-untyped-call]
+    stream.close()
+
+
 def finish_bag(
     writer: Writer,
     stream: BinaryIO,
@@ -95,11 +104,7 @@ def finish_bag(
 ) -> dict[str, Any]:
     """Close the MCAP file (with rosbag2's metadata record) and write ``metadata.yaml``."""
     information = bag_metadata(storage_name, counts, start_ns, end_ns)
-    writer.add_metadata(
-        ROSBAG2_METADATA_RECORD, {"serialized_metadata": dump_metadata(information)}
-    )
-    writer.finish()  # type: ignore[no-untyped-call]
-    stream.close()
+    close_mcap(writer, stream, information)
     write_metadata(bag_dir, information)
     return information
 
