@@ -1,4 +1,5 @@
-"""The bag library without ROS traffic: writing, reading back, repair, info and plot.
+"""The bag library without ROS traffic: writing, reading back, repair, info, plot, the
+replay plan, the `bag` subcommands and the rule that bags/ imports no ROS.
 
 Messages are serialized with rclpy's serializer (no context needed) and written with
 explicit log times, so every expectation is computed from what the test wrote.
@@ -7,6 +8,8 @@ explicit log times, so every expectation is computed from what the test wrote.
 from __future__ import annotations
 
 import argparse
+import ast
+import json
 import os
 import shutil
 import time
@@ -24,13 +27,18 @@ from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
+import drillstring_twin.bags
 from drillstring_twin.bag_cli import register_cli
 from drillstring_twin.bags import BagError, BagWriter, TopicInfo, qos_profile
 from drillstring_twin.bags.info import bag_info
 from drillstring_twin.bags.metadata import INFINITE_NANOSECONDS
 from drillstring_twin.bags.plot import plot_bag
+from drillstring_twin.bags.reading import JointSeries, ScalarSeries, WrenchSeries
 from drillstring_twin.bags.repair import repair_bag
+from drillstring_twin.bags.replay import plan_replay
 from drillstring_twin.bags.writer import message_definition
+from drillstring_twin.model import ParameterError, disk_names
+from drillstring_twin.model.pipes import pipe_count
 
 JOINTS = ["rotary_table", *(f"pipe_{i}" for i in range(1, 11)), "collar", "bit"]
 T0 = 1_700_000_000_000_000_000
@@ -291,3 +299,253 @@ def test_plot_uses_diagnostics_friction_when_recorded(bag: Path, tmp_path: Path)
     assert (tmp_path / "p.png").stat().st_size > 20_000
     with pytest.raises(BagError, match="no joint 'pipe_11'"):
         plot_bag(tmp_path / "diag", tmp_path / "x.png", pipe=11)
+
+
+def chunk_ends(storage: Path) -> list[tuple[int, int]]:
+    """(end offset, last log time) of every chunk of a complete MCAP file."""
+    with storage.open("rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary is not None
+    return [
+        (c.chunk_start_offset + c.chunk_length, c.message_end_time) for c in summary.chunk_indexes
+    ]
+
+
+def expected_after_cut(ends: list[tuple[int, int]], cut: int) -> int:
+    """joint_states messages (1 ms apart from T0) in the chunks that end before ``cut``."""
+    last = max((time for end, time in ends if end <= cut), default=T0 - 1)
+    return (last - T0) // MS + 1
+
+
+def test_a_second_repair_keeps_both_backups_and_every_complete_chunk(
+    bag: Path, tmp_path: Path
+) -> None:
+    """Regression: the second repair of a re-cut bag overwrote the first backup and, the
+    repaired file being one chunk, recovered nothing."""
+    damaged = tmp_path / "good"
+    shutil.copytree(bag, damaged)
+    storage = damaged / "good_0.mcap"
+    original_ends = chunk_ends(storage)
+    first_cut = int(storage.stat().st_size * 0.8)
+    os.truncate(storage, first_cut)
+    (damaged / "metadata.yaml").unlink()
+    first_bytes = storage.read_bytes()
+    first = repair_bag(damaged)
+    assert first.action == "rewritten"
+    recovered = expected_after_cut(original_ends, first_cut)
+    assert sequences(damaged) == list(range(recovered))
+
+    # the repaired file has one chunk per recovered chunk, not one chunk for everything
+    repaired_ends = chunk_ends(storage)
+    assert len(repaired_ends) == first.scan.chunks == sum(e <= first_cut for e, _ in original_ends)
+    assert len(repaired_ends) > 5
+
+    second_cut = int(storage.stat().st_size * 0.5)
+    os.truncate(storage, second_cut)
+    second_bytes = storage.read_bytes()
+    second = repair_bag(damaged)
+    assert second.action == "rewritten"
+    assert second.damaged_copy == damaged / "good_0.mcap.damaged.1"
+    assert (damaged / "good_0.mcap.damaged").read_bytes() == first_bytes
+    assert (damaged / "good_0.mcap.damaged.1").read_bytes() == second_bytes
+    survivors = expected_after_cut(repaired_ends, second_cut)
+    assert 0 < survivors < recovered
+    assert sequences(damaged) == list(range(survivors))
+    assert second.topics["/joint_states"] == survivors
+    assert bag_info(damaged).message_count == second.message_count
+
+    # a third cut inside the first chunk: nothing to recover, nothing touched, exit code 1
+    os.truncate(storage, repaired_ends[0][0] - 10)
+    third_bytes = storage.read_bytes()
+    metadata_bytes = (damaged / "metadata.yaml").read_bytes()
+    assert run_bag_command("repair", str(damaged)) == 1
+    assert storage.read_bytes() == third_bytes
+    assert (damaged / "metadata.yaml").read_bytes() == metadata_bytes
+    assert (damaged / "good_0.mcap.damaged").read_bytes() == first_bytes
+    assert not (damaged / "good_0.mcap.damaged.2").exists()
+
+
+@pytest.mark.parametrize("size", [0, 8, 100])
+def test_repair_that_recovers_nothing_fails_and_changes_nothing(
+    bag: Path, tmp_path: Path, size: int, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Regression: an empty or early-cut file 'repaired' with exit code 0 and 0 messages."""
+    damaged = tmp_path / "good"
+    shutil.copytree(bag, damaged)
+    os.truncate(damaged / "good_0.mcap", size)
+    (damaged / "metadata.yaml").unlink()
+    assert run_bag_command("repair", str(damaged)) == 1
+    captured = capsys.readouterr()
+    assert "drillstring-twin bag repair: error: no message could be recovered" in captured.err
+    assert "nothing was changed" in captured.err
+    assert sorted(p.name for p in damaged.iterdir()) == ["good_0.mcap"]
+    assert (damaged / "good_0.mcap").stat().st_size == size
+    report = repair_bag(damaged)
+    assert (report.action, report.repaired, report.message_count) == ("unrecoverable", False, 0)
+
+
+def test_repair_rebuilds_a_garbled_metadata_file_and_keeps_the_old_one(
+    bag: Path, tmp_path: Path
+) -> None:
+    copy = tmp_path / "good"
+    shutil.copytree(bag, copy)
+    garbled = b"rosbag2_bagfile_information: {version: 9, message_count: [\n"
+    (copy / "metadata.yaml").write_bytes(garbled)
+    assert run_bag_command("info", str(copy)) == 1
+    report = repair_bag(copy)
+    assert report.action == "metadata"
+    assert report.metadata_copy == copy / "metadata.yaml.damaged"
+    assert (copy / "metadata.yaml.damaged").read_bytes() == garbled
+    assert bag_info(copy).message_count == 6004
+    assert repair_bag(copy).action == "none"
+
+
+def test_info_of_an_empty_bag_reports_zero_counts(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Regression: `bag info` of a bag with no messages failed with an internal zip() error
+    and exit code 2."""
+    writer = BagWriter(tmp_path / "empty")
+    writer.add_topic(topic("/joint_states", "sensor_msgs/msg/JointState"))
+    writer.add_topic(topic("/regime", "std_msgs/msg/String", LATCHED))
+    writer.close()
+    info = bag_info(tmp_path / "empty")
+    assert (info.message_count, info.duration_s, info.start_ns, info.regimes) == (0, 0.0, 0, [])
+    assert {t.name: t.message_count for t in info.topics} == {"/joint_states": 0, "/regime": 0}
+    assert run_bag_command("info", str(tmp_path / "empty"), "--json", "-") == 0
+    captured = capsys.readouterr()
+    document = json.loads(captured.out)
+    assert document["message_count"] == 0 and document["regimes"] == []
+    assert "messages:    0" in captured.err
+    assert repair_bag(tmp_path / "empty").action == "none"  # a complete empty bag is fine
+    (tmp_path / "empty" / "metadata.yaml").unlink()
+    assert repair_bag(tmp_path / "empty").action == "metadata"  # topics from the summary
+    assert {t.name for t in bag_info(tmp_path / "empty").topics} == {"/joint_states", "/regime"}
+
+
+def test_json_goes_alone_to_stdout_with_dash_and_to_a_file_otherwise(
+    bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert run_bag_command("info", str(bag), "--json", "-") == 0
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["message_count"] == 6004
+    assert captured.err.startswith("bag:")
+    assert run_bag_command("info", str(bag), "--json") == 0  # bare --json means '-'
+    assert json.loads(capsys.readouterr().out)["message_count"] == 6004
+    target = tmp_path / "out" / "info.json"
+    assert run_bag_command("info", str(bag), "--json", str(target)) == 0
+    captured = capsys.readouterr()
+    assert captured.out.startswith("bag:") and not captured.err
+    assert json.loads(target.read_text())["topics"][0]["name"] == "/bit_torque"
+
+    assert run_bag_command("repair", str(bag), "--json", "-") == 0
+    document = json.loads(capsys.readouterr().out)
+    assert (document["action"], document["repaired"], document["damage"]) == ("none", True, None)
+    png = tmp_path / "plot.png"
+    assert run_bag_command("plot", str(bag), "--png", str(png), "--json", "-") == 0
+    document = json.loads(capsys.readouterr().out)
+    assert document["png"] == str(png) and document["friction_source"] == "model defaults"
+
+
+def test_every_bag_subcommand_documents_its_exit_codes(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    for command in ("info", "plot", "repair", "replay"):
+        with pytest.raises(SystemExit) as exit_info:
+            run_bag_command(command, "--help")
+        assert exit_info.value.code == 0
+        text = capsys.readouterr().out
+        assert "exit codes:" in text
+        for code in ("0", "1", "2", "130"):
+            assert f"\n  {code} " in text, (command, code)
+    assert "\n  3 " in text  # replay --tolerance
+
+
+BAG_SOURCES = Path(drillstring_twin.bags.__file__).parent
+FORBIDDEN_ROOTS = {"rclpy", "rosidl_runtime_py", "rmw", "rcl"}
+MESSAGE_PACKAGE_SUFFIXES = ("_msgs", "_srvs", "_interfaces", "_actions")
+
+
+def imported_modules(tree: ast.AST, package: str) -> set[str]:
+    """Every module an AST imports (relative imports resolved against ``package``)."""
+    found = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = package.split(".")
+            if node.level:
+                base = base[: len(base) - node.level + 1]
+                module = ".".join(base + ([node.module] if node.module else []))
+            else:
+                module = node.module or ""
+            found.add(module)
+            found.update(f"{module}.{alias.name}" for alias in node.names)
+    return found
+
+
+def forbidden(module: str) -> bool:
+    root = module.split(".", maxsplit=1)[0]
+    return (
+        root in FORBIDDEN_ROOTS
+        or root.endswith(MESSAGE_PACKAGE_SUFFIXES)
+        or module == "drillstring_twin.nodes"
+        or module.startswith("drillstring_twin.nodes.")
+    )
+
+
+def test_bags_import_no_ros_and_no_nodes() -> None:
+    """bags/ is storage: no rclpy, no ROS message package, no drillstring_twin.nodes."""
+    sources = sorted(BAG_SOURCES.glob("*.py"))
+    assert len(sources) >= 8
+    offenders = {}
+    for source in sources:
+        modules = imported_modules(ast.parse(source.read_text()), "drillstring_twin.bags")
+        assert modules, source
+        bad = sorted(m for m in modules if forbidden(m))
+        if bad:
+            offenders[source.name] = bad
+    assert offenders == {}
+    # the scan itself sees what it must refuse
+    sample = "import rclpy\nfrom ..nodes import simulator\nfrom std_msgs.msg import String\n"
+    assert sorted(filter(forbidden, imported_modules(ast.parse(sample), "drillstring_twin.bags")))
+
+
+def joint_series(names: list[str], samples: int, first_step: int = 1) -> JointSeries:
+    steps = np.arange(first_step, first_step + samples)
+    effort = np.full((samples, len(names)), 3000.0)
+    effort[samples // 2 :, 0] = 3300.0  # the torque command took effect at samples // 2
+    return JointSeries(
+        log_ns=T0 + steps * 10 * MS,
+        stamp_s=steps * 0.01,
+        names=names,
+        position=np.zeros((samples, len(names))),
+        velocity=np.ones((samples, len(names))),
+        effort=effort,
+    )
+
+
+def test_replay_plan_places_commands_on_steps_without_ros() -> None:
+    joints = joint_series(disk_names(2), 40)
+    wrench = WrenchSeries(
+        joints.log_ns, joints.stamp_s, np.zeros(40), np.full(40, 30000.0)
+    )
+    torque = ScalarSeries(np.array([joints.log_ns[19] + MS]), np.array([3300.0]))
+    no_wob = ScalarSeries(np.array([], dtype=np.int64), np.array([]))
+    plan = plan_replay(joints, wrench, torque, no_wob)
+    assert (plan.n_pipes, plan.period_ns, plan.publish_rate_hz) == (2, 10 * MS, 100.0)
+    assert plan.steps.tolist() == list(range(1, 41))
+    assert plan.commands == {21: [("surface_torque", 3300.0)]}  # sample 20 is step 21
+    assert (plan.initial_torque, plan.initial_wob) == (3000.0, 30000.0)
+
+    for names in (["rotary_table", "collar", "bit"], ["rotary_table", "pipe_2", "collar", "bit"]):
+        with pytest.raises(BagError, match="not those of a drill string"):
+            plan_replay(joint_series(names, 40), wrench, torque, no_wob)
+
+
+def test_pipe_count_inverts_disk_names() -> None:
+    for n in (1, 2, 10, 40):
+        assert pipe_count(disk_names(n)) == n
+    for names in ([], ["rotary_table", "collar", "bit"], disk_names(3)[::-1], ["a"] * 6):
+        with pytest.raises(ParameterError, match="not those of a drill string"):
+            pipe_count(names)

@@ -188,7 +188,7 @@ def read_metadata(bag_dir: Path) -> dict[str, Any]:
     except OSError as error:
         raise BagError(f"cannot read {path}: {error.strerror}") from error
     except UnicodeDecodeError as error:
-        raise BagError(f"{path} is not UTF-8 text ({error.reason} at byte {error.start})") from error
+        raise BagError(f"{path} is not UTF-8 text (byte {error.start}: {error.reason})") from error
     except yaml.YAMLError as error:
         raise BagError(f"{path} is not valid YAML: {error}") from error
     if not isinstance(loaded, dict) or not isinstance(

@@ -42,6 +42,7 @@ from .metadata import (
     read_metadata,
     write_metadata,
 )
+from .reading import open_bag
 from .writer import DEFAULT_CHUNK_SIZE, close_mcap, message_definition, start_mcap
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -397,19 +398,16 @@ def keep_copy(path: Path, suffix: str = DAMAGED_SUFFIX) -> Path:
 
 
 def _metadata_agrees(bag_dir: Path, storage_name: str, topics: dict[str, int]) -> bool:
-    """Whether metadata.yaml names the file and holds its topics with their counts."""
+    """Whether metadata.yaml names the file, reads (rosbags) and has the file's counts."""
     try:
-        information = read_metadata(bag_dir)
-        listed = {
-            str(item["topic_metadata"]["name"]): int(item["message_count"])
-            for item in information["topics_with_message_count"]
-        }
-        return (
-            information.get("relative_file_paths") == [storage_name]
-            and int(information["message_count"]) == sum(topics.values())
-            and listed == topics
-        )
-    except (BagError, KeyError, TypeError, ValueError):
+        if read_metadata(bag_dir).get("relative_file_paths") != [storage_name]:
+            return False
+        with open_bag(bag_dir) as reader:
+            listed: dict[str, int] = {}
+            for connection in reader.connections:
+                listed[connection.topic] = listed.get(connection.topic, 0) + connection.msgcount
+            return listed == topics and int(reader.message_count) == sum(topics.values())
+    except (BagError, TypeError, ValueError):
         return False
 
 
@@ -419,6 +417,24 @@ def _replace_metadata(bag_dir: Path, information: dict[str, Any]) -> Path | None
     kept = keep_copy(existing) if existing.is_file() else None
     write_metadata(bag_dir, information)
     return kept
+
+
+def _silent_topics(storage: Path, seen: set[str]) -> list[TopicCount]:
+    """The topics in the summary of an intact MCAP file that no message of ``seen`` has."""
+    from mcap.reader import make_reader
+
+    try:
+        with storage.open("rb") as stream:
+            summary = make_reader(stream).get_summary()
+    except Exception as error:  # the mcap reader raises several types for damaged files
+        raise BagError(f"{storage}: the MCAP summary cannot be read: {error}") from error
+    if summary is None:
+        return []
+    return [
+        TopicCount(_topic_info(summary.schemas[channel.schema_id], channel))
+        for channel in summary.channels.values()
+        if channel.topic not in seen and channel.schema_id in summary.schemas
+    ]
 
 
 def _scan(storage: Path, rewriter: _Rewriter) -> ScanResult:
@@ -439,7 +455,10 @@ def repair_bag(bag_dir: Path) -> RepairReport:
     rewriter = _Rewriter(bag_dir, storage.name)
     try:
         scan = _scan(storage, rewriter)
-        topics = {count.topic.name: count.message_count for count in rewriter.counts}
+        counts = rewriter.counts
+        if scan.summary_intact:
+            counts += _silent_topics(storage, {count.topic.name for count in counts})
+        topics = {count.topic.name: count.message_count for count in counts}
         damaged: Path | None = None
         metadata_copy: Path | None = None
         if scan.summary_intact:
@@ -448,9 +467,7 @@ def repair_bag(bag_dir: Path) -> RepairReport:
                 action = "none"
             else:
                 action = "metadata"
-                information = bag_metadata(
-                    storage.name, rewriter.counts, rewriter.start_ns, rewriter.end_ns
-                )
+                information = bag_metadata(storage.name, counts, rewriter.start_ns, rewriter.end_ns)
                 metadata_copy = _replace_metadata(bag_dir, information)
         elif rewriter.message_count == 0:
             rewriter.discard()
