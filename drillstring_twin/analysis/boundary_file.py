@@ -86,6 +86,15 @@ REGION_RULES = {
 }
 
 _RELATIVE_TOLERANCE = 1e-9
+_LARGEST_INTEGER = 2**63 - 1  # no integer of the format is larger
+
+
+def _json_integer(text: str) -> int:
+    """A JSON integer; ValueError beyond 64 bits (it could not become a float later)."""
+    value = int(text)
+    if abs(value) > _LARGEST_INTEGER:
+        raise ValueError(f"integer {text[:12]}... of {len(text)} digits is out of range")
+    return value
 
 
 class BoundaryFileError(ValueError):
@@ -367,8 +376,8 @@ def read_boundaries(
     except (OSError, UnicodeDecodeError) as error:
         raise BoundaryFileMissingError(source, f"cannot be read ({error})") from error
     try:
-        document = json.loads(text)
-    except json.JSONDecodeError as error:
+        document = json.loads(text, parse_int=_json_integer)
+    except (ValueError, RecursionError) as error:  # also too many digits, too deep nesting
         raise BoundaryFileCorruptError(source, f"not valid JSON ({error})") from error
     if not isinstance(document, dict) or document.get("format") != FORMAT_NAME:
         raise BoundaryFormatError(source, f"not a {FORMAT_NAME} file")

@@ -58,7 +58,10 @@ class ProfileError(ValueError):
 def _real(where: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ProfileError(f"{where} must be a number, got {value!r}")
-    real = float(value)
+    try:
+        real = float(value)
+    except OverflowError:
+        raise ProfileError(f"{where} must be finite, got an integer beyond a float") from None
     if not math.isfinite(real):
         raise ProfileError(f"{where} must be finite, got {real}")
     return real
@@ -121,7 +124,7 @@ class ScenarioProfile:
             raise ProfileError("a profile must be a mapping (name, commands, duration_s)")
         unknown = set(data) - {"name", "description", "simulator", "commands", "duration_s"}
         if unknown:
-            raise ProfileError(f"unknown profile keys: {', '.join(sorted(unknown))}")
+            raise ProfileError(f"unknown profile keys: {', '.join(sorted(map(str, unknown)))}")
         commands = data.get("commands")
         if not isinstance(commands, Mapping) or set(commands) != {"surface_torque_nm", "wob_n"}:
             raise ProfileError("commands must give exactly surface_torque_nm and wob_n")
@@ -137,7 +140,8 @@ class ScenarioProfile:
             )
         simulator = data.get("simulator", {}) or {}
         if not isinstance(simulator, Mapping) or not all(
-            isinstance(value, (bool, int, float, str)) for value in simulator.values()
+            isinstance(name, str) and isinstance(value, (bool, int, float, str))
+            for name, value in simulator.items()
         ):
             raise ProfileError("simulator must map parameter names to scalar values")
         return cls(
@@ -154,7 +158,8 @@ class ScenarioProfile:
         """Read and validate a profile file."""
         try:
             data = yaml.safe_load(path.read_text(encoding="utf-8"))
-        except (OSError, yaml.YAMLError) as error:
+        except (OSError, ValueError, RecursionError, yaml.YAMLError) as error:
+            # ValueError: not UTF-8, or an integer of more digits than Python converts
             raise ProfileError(f"cannot read the profile {path}: {error}") from error
         try:
             return cls.from_mapping(data, default_name=path.stem)
