@@ -53,6 +53,14 @@ REPLAY_CODES = f"""exit codes:
   {EXIT_REPLAY_MISMATCH}    the largest joint speed difference exceeds --tolerance"""
 
 
+BAG_CODES = f"""exit codes (BAG_COMMAND --help tells each command's):
+  {EXIT_OK}    success
+  {EXIT_FAILED}    the bag is missing, damaged or unusable, or nothing could be recovered
+       (the message says why and what to do)
+{_COMMON_CODES}
+  {EXIT_REPLAY_MISMATCH}    replay --tolerance exceeded"""
+
+
 def _json_ready(value: Any) -> Any:
     """``value`` with every non-finite float as None (JSON has no NaN or infinity)."""
     if isinstance(value, float):
@@ -195,7 +203,8 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:  # type: ignor
     bag = subparsers.add_parser(
         "bag",
         help="inspect, plot, repair and replay recorded bags (rosbag2, MCAP)",
-        epilog=__doc__.split("\n\n")[-1].strip() if __doc__ else None,
+        epilog=BAG_CODES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     commands = bag.add_subparsers(dest="bag_command", required=True, metavar="BAG_COMMAND")
 

@@ -12,6 +12,8 @@ import ast
 import json
 import os
 import shutil
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -509,6 +511,16 @@ def test_bags_import_no_ros_and_no_nodes() -> None:
     # the scan itself sees what it must refuse
     sample = "import rclpy\nfrom ..nodes import simulator\nfrom std_msgs.msg import String\n"
     assert sorted(filter(forbidden, imported_modules(ast.parse(sample), "drillstring_twin.bags")))
+    # and at run time: importing every bags module loads neither rclpy nor the nodes
+    modules = ", ".join(
+        f"drillstring_twin.bags.{source.stem}" for source in sources if source.stem != "__init__"
+    )
+    loaded = subprocess.run(
+        [sys.executable, "-c", f"import sys, {modules}; print(' '.join(sys.modules))"],
+        capture_output=True, text=True, check=True, timeout=120,
+    ).stdout.split()  # fmt: skip
+    assert "drillstring_twin.bags.repair" in loaded
+    assert [m for m in loaded if forbidden(m)] == []
 
 
 def joint_series(names: list[str], samples: int, first_step: int = 1) -> JointSeries:
