@@ -339,6 +339,7 @@ def test_a_second_repair_keeps_both_backups_and_every_complete_chunk(
 
     # the repaired file has one chunk per recovered chunk, not one chunk for everything
     repaired_ends = chunk_ends(storage)
+    assert storage.stat().st_mode == (bag / "good_0.mcap").stat().st_mode
     assert len(repaired_ends) == first.scan.chunks == sum(e <= first_cut for e, _ in original_ends)
     assert len(repaired_ends) > 5
 

@@ -17,6 +17,7 @@ the same way. A damaged file from which no message can be recovered is left as i
 from __future__ import annotations
 
 import os
+import shutil
 import struct
 import tempfile
 import zlib
@@ -476,6 +477,7 @@ def repair_bag(bag_dir: Path) -> RepairReport:
             action = "rewritten"
             information = rewriter.finish(storage.name)
             damaged = keep_copy(storage)
+            shutil.copymode(storage, rewriter.path)  # not the temporary file's 0600
             rewriter.path.replace(storage)  # atomic; the original lives on as `damaged`
             metadata_copy = _replace_metadata(bag_dir, information)
     except BaseException:
