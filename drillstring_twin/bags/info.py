@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from .metadata import BagError
-from .reading import REGIME, deserialize, find_connections, iterate, open_bag
+from .reading import REGIME, deserialize, find_connections, iterate, mcap_summary, open_bag
 from .repair import find_storage_file
 
 
@@ -89,13 +89,7 @@ def _qos_text(connection: Any) -> str:
 
 
 def _chunk_summary(storage: Path) -> tuple[int, list[str]]:
-    from mcap.reader import make_reader
-
-    try:
-        with storage.open("rb") as stream:
-            summary = make_reader(stream).get_summary()
-    except Exception as error:  # the mcap reader raises several types for damaged files
-        raise BagError(f"{storage}: the MCAP summary cannot be read: {error}") from error
+    summary = mcap_summary(storage)
     if summary is None:
         return 0, []
     names = {index.compression or "none" for index in summary.chunk_indexes}

@@ -77,6 +77,17 @@ def open_bag(path: Path) -> Iterator[Any]:
         reader.close()
 
 
+def mcap_summary(storage: Path) -> Any:
+    """The summary section of an MCAP file (``mcap`` reader; None if the file has none)."""
+    from mcap.reader import make_reader
+
+    try:
+        with storage.open("rb") as stream:
+            return make_reader(stream).get_summary()
+    except Exception as error:  # the mcap reader raises several types for damaged files
+        raise BagError(f"{storage}: the MCAP summary cannot be read: {error}") from error
+
+
 def iterate(reader: Any, path: Path, connections: list[Any] | None = None) -> Iterator[Any]:
     """``reader.messages`` (of ``connections``, default all) with damage reported as BagError."""
     if connections is not None and not connections:

@@ -43,7 +43,7 @@ from .metadata import (
     read_metadata,
     write_metadata,
 )
-from .reading import open_bag
+from .reading import mcap_summary, open_bag
 from .writer import DEFAULT_CHUNK_SIZE, close_mcap, message_definition, start_mcap
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -422,13 +422,7 @@ def _replace_metadata(bag_dir: Path, information: dict[str, Any]) -> Path | None
 
 def _silent_topics(storage: Path, seen: set[str]) -> list[TopicCount]:
     """The topics in the summary of an intact MCAP file that no message of ``seen`` has."""
-    from mcap.reader import make_reader
-
-    try:
-        with storage.open("rb") as stream:
-            summary = make_reader(stream).get_summary()
-    except Exception as error:  # the mcap reader raises several types for damaged files
-        raise BagError(f"{storage}: the MCAP summary cannot be read: {error}") from error
+    summary = mcap_summary(storage)
     if summary is None:
         return []
     return [
