@@ -28,7 +28,7 @@ from .hybrid import DrillString, HybridState
 from .parameters import ParameterError
 
 
-class DiskNamesError(ValueError):
+class DiskNamesError(ParameterError):
     """Names that are not :func:`~.chain.disk_names` of any pipe count."""
 
 
@@ -74,19 +74,3 @@ def change_pipe_count(old: DrillString, state: HybridState, new: DrillString) ->
     new.set_work_integrals(y, old.work_integrals(state.y))
     return HybridState(y, state.mode, state.time)
 
-
-def pipe_count(joint_names: Sequence[str]) -> int:
-    """The pipe count ``n`` whose :func:`~.chain.disk_names` are ``joint_names`` (its inverse).
-
-    Raises ParameterError unless the names are exactly ``rotary_table``, ``pipe_1`` ...
-    ``pipe_n`` (n >= 1), ``collar``, ``bit`` in that order.
-    """
-    names = list(joint_names)
-    n_pipes = len(names) - 3
-    if n_pipes < 1 or names != disk_names(n_pipes):
-        shown = ", ".join(map(str, names[:6])) + (", ..." if len(names) > 6 else "")
-        raise ParameterError(
-            f"the joint names [{shown}] ({len(names)} names) are not those of a drill string "
-            "(rotary_table, pipe_1 ... pipe_n with n >= 1, collar, bit)"
-        )
-    return n_pipes
