@@ -12,8 +12,18 @@ import sys
 import time
 from typing import Any
 
+from ..cli_args import (
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    check_sweep,
+    json_target,
+    non_negative_float,
+    positive_float,
+    positive_int,
+)
 from ..model import DrillString, ModelParameters
-from ..output import write_json
+from ..output import ProgressLines, text_stream, write_json
 from .bifurcation import (
     PAPER_CASES,
     BifurcationDiagram,
@@ -25,21 +35,6 @@ from .bifurcation import (
 
 TOLERANCE_PERCENT = 1.0
 """Largest allowed difference from the paper for H, F1, BEB, F2 and GR-SL."""
-
-
-class _Progress:
-    """Progress lines on standard error, at most a few per second."""
-
-    def __init__(self, enabled: bool, interval: float = 0.5) -> None:
-        self.enabled = enabled
-        self.interval = interval
-        self._last = 0.0
-
-    def __call__(self, message: str) -> None:
-        now = time.monotonic()
-        if self.enabled and now - self._last >= self.interval:
-            self._last = now
-            print(f"  ... {message}", file=sys.stderr, flush=True)
 
 
 def _summary(diagram: BifurcationDiagram, out: Any) -> None:
@@ -61,27 +56,32 @@ def _summary(diagram: BifurcationDiagram, out: Any) -> None:
         print(f"  note: {message}", file=out)
 
 
+def _progress(quiet: bool) -> ProgressLines:
+    return ProgressLines(not quiet, prefix="  ... ")
+
+
 def _run_bifurcation(args: argparse.Namespace) -> int:
+    bounds = check_sweep(args.range)
     system = DrillString(ModelParameters(n_pipes=args.n))
     diagram = bifurcation_diagram(
-        system, args.vary, args.fixed, tuple(args.range), progress=_Progress(not args.quiet)
+        system, args.vary, args.fixed, bounds, progress=_progress(args.quiet)
     )
-    _summary(diagram, sys.stderr if args.json == "-" else sys.stdout)
+    _summary(diagram, text_stream(args.json))
     if args.json:
         write_json(diagram.to_json(), args.json)
     if args.plot:
         plot_diagram(diagram, args.plot)
     if diagram.interrupted:
         print("bifurcation: interrupted; wrote what was computed", file=sys.stderr)
-        return 130
-    return 0
+        return EXIT_INTERRUPTED
+    return EXIT_OK
 
 
 def _reproduce_case(case: PaperCase, quiet: bool) -> tuple[bool, BifurcationDiagram]:
     start = time.perf_counter()
     system = DrillString(ModelParameters(n_pipes=case.n_pipes))
     diagram = bifurcation_diagram(
-        system, case.vary, case.fixed, case.bounds, progress=_Progress(not quiet)
+        system, case.vary, case.fixed, case.bounds, progress=_progress(quiet)
     )
     elapsed = time.perf_counter() - start
     fixed_name = "ups" if case.vary == "eps" else "eps"
@@ -128,29 +128,39 @@ def _run_reproduce(args: argparse.Namespace) -> int:
         all_passed = all_passed and passed
         if diagram.interrupted:
             print("reproduce: interrupted", file=sys.stderr)
-            return 130
+            return EXIT_INTERRUPTED
     verdict = "all within" if all_passed else "NOT all within"
     print(f"H, F1, BEB, F2, GR-SL: {verdict} {TOLERANCE_PERCENT:g} % of the paper")
-    return 0 if all_passed else 1
+    return EXIT_OK if all_passed else EXIT_FAILED
 
 
-def register_cli(subparsers: Any) -> None:
+def register_cli(subparsers: Any, epilog: str = "") -> None:
     """Add the ``bifurcation`` and ``reproduce`` subcommands to ``subparsers``."""
+    formatter = argparse.RawDescriptionHelpFormatter
     bif = subparsers.add_parser(
         "bifurcation",
         help="one-parameter bifurcation diagram: equilibria, stick-slip and torsional cycles",
+        epilog=epilog, formatter_class=formatter,
     )
-    bif.add_argument("--n", type=int, default=1, help="number of pipes (default 1)")
+    bif.add_argument("--n", type=positive_int, default=1, help="number of pipes (default 1)")
     bif.add_argument("--vary", choices=("eps", "ups"), required=True)
-    bif.add_argument("--fixed", type=float, required=True, help="value of the other command")
-    bif.add_argument("--range", type=float, nargs=2, metavar=("A", "B"), required=True)
-    bif.add_argument("--json", metavar="FILE", help="write branches and points ('-': stdout)")
+    bif.add_argument(
+        "--fixed", type=positive_float, required=True, help="value of the other command"
+    )
+    bif.add_argument(
+        "--range", type=non_negative_float, nargs=2, metavar=("A", "B"), required=True
+    )
+    bif.add_argument(
+        "--json", type=json_target, metavar="FILE",
+        help="write branches and points ('-': stdout)",
+    )
     bif.add_argument("--plot", metavar="PNG", help="write the Fig. 4-style diagram")
     bif.add_argument("--quiet", action="store_true", help="no progress on standard error")
     bif.set_defaults(func=_run_bifurcation)
 
     rep = subparsers.add_parser(
-        "reproduce", help="compare H, F1, BEB, F2, GR-SL of Fig. 4, 6, 7 with the paper"
+        "reproduce", help="compare H, F1, BEB, F2, GR-SL of Fig. 4, 6, 7 with the paper",
+        epilog=epilog, formatter_class=formatter,
     )
     rep.add_argument(
         "--figures", nargs="+", choices=("4", "6", "7"), default=["4", "6", "7"],

@@ -5,28 +5,41 @@
 - ``boundaries --n N [N ...] --eps-range A B --out FILE [--plot PNG]``: the Fig. 8 curves,
   one boundary file per pipe count. With several ``--n`` the ``--out`` (and ``--plot``) path
   must contain ``{n}``, replaced by each pipe count.
-- ``region --file FILE [FILE ...] --n N --eps E --ups U [--verify]``: region, coexisting
-  attractors and margins (nondimensional and SI) at an operating point; files for other
+- ``region --file FILE [FILE ...] --n N --eps E --ups U [--verify] [--json [FILE]]``: region,
+  coexisting attractors and margins (nondimensional and SI) at an operating point; files for other
   pipe counts are interpolated. ``--verify`` simulates from one proposed initial condition
-  per attractor and prints the attractor each reaches.
-- ``basins --n N --eps E --ups U [--grid NX NY] [--plot PNG] [--json FILE]``: basins of
+  per attractor and prints the attractor each reaches. ``--json`` alone (or ``--json -``)
+  prints the report as JSON (the summary then goes to standard error); ``--json FILE``
+  writes it there.
+- ``basins --n N --eps E --ups U [--grid NX NY] [--plot PNG] [--json FILE|-]``: basins of
   attraction on the slice of :mod:`.basins`.
 
 Long runs print progress on standard error; Ctrl-C stops them, writes what was computed
-(marked as interrupted) and exits with 130.
+(marked as interrupted) and exits with 130. With ``--json -`` every human line goes to
+standard error.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
-from ..model import DrillString, ModelParameters, OperatingPoint, ParameterError
+from ..cli_args import (
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    check,
+    check_increasing,
+    finite_float,
+    json_target,
+    non_negative_float,
+    positive_float,
+    positive_int,
+)
+from ..model import DrillString, ModelParameters, OperatingPoint
+from ..output import STDOUT, ProgressLines, text_stream, write_json
 from .basins import (
     BasinSettings,
     BasinSlice,
@@ -47,16 +60,12 @@ from .boundaries import (
 from .boundary_file import read_boundaries, write_boundaries
 from .parallel import Executor
 
-INTERRUPTED = 130
-
-
-def _progress(done: int, total: int, message: str) -> None:
-    print(f"[{done}/{total}] {message}", file=sys.stderr, flush=True)
-
 
 def _per_pipe_path(template: str, n: int, several: bool, option: str) -> Path:
-    if several and "{n}" not in template:
-        raise ParameterError(f"with several --n, {option} must contain '{{n}}' (got {template!r})")
+    check(
+        not several or "{n}" in template, option,
+        f"with several --n it must contain '{{n}}', got {template!r}",
+    )
     return Path(template.replace("{n}", str(n)))
 
 
@@ -78,6 +87,8 @@ def _boundaries_command(args: argparse.Namespace) -> str:
 
 
 def _run_boundaries(args: argparse.Namespace) -> int:
+    eps_range = check_increasing("--eps-range", args.eps_range)
+    fractions = check_increasing("--search-fractions", args.search_fractions)
     several = len(set(args.n)) > 1
     outputs = {n: _per_pipe_path(args.out, n, several, "--out") for n in args.n}
     plots = {}
@@ -86,12 +97,12 @@ def _run_boundaries(args: argparse.Namespace) -> int:
     options = BoundaryOptions(
         stick_slip_samples=args.samples,
         with_stick_slip=not args.closed_form_only,
-        search_fractions=(args.search_fractions[0], args.search_fractions[1]),
+        search_fractions=fractions,
     )
     started = time.perf_counter()
     found = compute_boundaries_for_pipes(
-        ModelParameters(), args.n, (args.eps_range[0], args.eps_range[1]), options,
-        _executor(args, "processes"), _progress, _boundaries_command(args),
+        ModelParameters(), args.n, eps_range, options,
+        _executor(args, "processes"), ProgressLines().counted, _boundaries_command(args),
     )
     interrupted = False
     for n, boundaries in found.items():
@@ -105,7 +116,7 @@ def _run_boundaries(args: argparse.Namespace) -> int:
             plot_boundaries(boundaries, plots[n], marks=[tuple(m) for m in args.mark])
             print(f"n = {n}: plot {plots[n]}")
     print(f"total time {time.perf_counter() - started:.1f} s")
-    return INTERRUPTED if interrupted else 0
+    return EXIT_INTERRUPTED if interrupted else EXIT_OK
 
 
 def _margin_rows(boundaries: Any, eps: float, ups: float) -> list[dict[str, Any]]:
@@ -157,12 +168,23 @@ def _run_region(args: argparse.Namespace) -> int:
             label: reached_attractor(system, point, state) for label, state in proposals.items()
         }
     if args.json:
-        print(json.dumps(report, indent=2))
-        return 0
-    print(f"n = {args.n}, eps = {args.eps:g}, ups = {args.ups:g}: {region.name}")
-    print(f"  coexisting attractors: {', '.join(sorted(region.attractors)) or 'none'}")
-    print(f"  monostable rotation above ups = {report['monostable_rotation_ups']:.4f}")
-    print("  margins (operating point minus curve): ups at this eps, eps at this ups")
+        write_json(report, args.json)
+    _print_region(report, boundaries.interpolation, text_stream(args.json))
+    return EXIT_OK
+
+
+def _print_region(report: dict[str, Any], interpolation: Any, out: TextIO) -> None:
+    print(
+        f"n = {report['n_pipes']}, eps = {report['eps']:g}, ups = {report['ups']:g}: "
+        f"{report['region']}",
+        file=out,
+    )
+    print(
+        f"  coexisting attractors: {', '.join(report['coexisting_attractors']) or 'none'}",
+        file=out,
+    )
+    print(f"  monostable rotation above ups = {report['monostable_rotation_ups']:.4f}", file=out)
+    print("  margins (operating point minus curve): ups at this eps, eps at this ups", file=out)
     for row in report["margins"]:
         cells = [
             "n/a" if row[key] is None else f"{row[key]:+.4f}{unit}"
@@ -171,26 +193,34 @@ def _run_region(args: argparse.Namespace) -> int:
                 ("eps_margin", ""), ("wob_margin_n", " N"),
             )
         ]
-        print(f"    {row['curve']:<5} ups {cells[0]:>10} ({cells[1]:>14})  "
-              f"eps {cells[2]:>10} ({cells[3]:>14})")
-    if boundaries.interpolation is not None:
-        info = boundaries.interpolation
-        print(f"  interpolated from n = {info.from_pipes}, error bound {info.error_bound_ups}")
+        print(
+            f"    {row['curve']:<5} ups {cells[0]:>10} ({cells[1]:>14})  "
+            f"eps {cells[2]:>10} ({cells[3]:>14})",
+            file=out,
+        )
+    if interpolation is not None:
+        print(
+            f"  interpolated from n = {interpolation.from_pipes}, "
+            f"error bound {interpolation.error_bound_ups}",
+            file=out,
+        )
     for label, reached in report.get("verification", {}).items():
-        print(f"  proposed start for {label} reaches {reached}")
-    return 0
+        print(f"  proposed start for {label} reaches {reached}", file=out)
 
 
 def _run_basins(args: argparse.Namespace) -> int:
     params = ModelParameters(n_pipes=args.n)
     system = DrillString(params)
     point = OperatingPoint(ups=args.ups, eps=args.eps)
+    check(min(args.grid) >= 2, "--grid", f"NX and NY must be >= 2, got {args.grid}")
     shape = (args.grid[0], args.grid[1])
     grid = default_slice(system, point, shape)
     if args.speed_range or args.twist_range:
         grid = BasinSlice(
-            tuple(args.speed_range) if args.speed_range else grid.speed_range,
-            tuple(args.twist_range) if args.twist_range else grid.twist_range,
+            check_increasing("--speed-range", args.speed_range)
+            if args.speed_range else grid.speed_range,
+            check_increasing("--twist-range", args.twist_range)
+            if args.twist_range else grid.twist_range,
             shape,
         )
     settings = BasinSettings(
@@ -198,20 +228,21 @@ def _run_basins(args: argparse.Namespace) -> int:
         chunk_size=args.chunk,
     )
     result = compute_basins(
-        params, point, grid, settings, _executor(args, "inline"), _progress
+        params, point, grid, settings, _executor(args, "inline"), ProgressLines().counted
     )
+    out = text_stream(args.json)
     for label, fraction in result.fractions().items():
-        print(f"{label:<18} {100.0 * fraction:6.2f} %")
+        print(f"{label:<18} {100.0 * fraction:6.2f} %", file=out)
     print(
         f"{result.computed_cells} cells in {result.seconds:.1f} s "
-        f"({result.throughput():.0f} trajectory time units per second, {result.executor})"
+        f"({result.throughput():.0f} trajectory time units per second, {result.executor})",
+        file=out,
     )
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(result.to_document()) + "\n")
+        write_json(result.to_document(), args.json, indent=None)
     if args.plot:
-        print(f"plot: {plot_basins(result, args.plot)}")
-    return INTERRUPTED if result.interrupted else 0
+        print(f"plot: {plot_basins(result, args.plot)}", file=out)
+    return EXIT_INTERRUPTED if result.interrupted else EXIT_OK
 
 
 def _add_parallel_options(parser: argparse.ArgumentParser) -> None:
@@ -219,16 +250,22 @@ def _add_parallel_options(parser: argparse.ArgumentParser) -> None:
         "--scheduler", metavar="ADDRESS",
         help="run on this Dask distributed scheduler (e.g. tcp://127.0.0.1:8786)",
     )
-    parser.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
-
-
-def register_cli(subparsers: Any) -> None:
-    """Add ``boundaries``, ``region`` and ``basins`` to the ``drillstring-twin`` parser."""
-    bound = subparsers.add_parser(
-        "boundaries", help="Fig. 8 curves H, F1, BEB, F2, GR-SL in the (eps, ups) plane"
+    parser.add_argument(
+        "--workers", type=positive_int, help="local worker processes (default: all cores)"
     )
-    bound.add_argument("--n", type=int, nargs="+", required=True, help="pipe counts")
-    bound.add_argument("--eps-range", type=float, nargs=2, metavar=("A", "B"), required=True)
+
+
+def register_cli(subparsers: Any, epilog: str = "") -> None:
+    """Add ``boundaries``, ``region`` and ``basins`` to the ``drillstring-twin`` parser."""
+    formatter = argparse.RawDescriptionHelpFormatter
+    bound = subparsers.add_parser(
+        "boundaries", help="Fig. 8 curves H, F1, BEB, F2, GR-SL in the (eps, ups) plane",
+        epilog=epilog, formatter_class=formatter,
+    )
+    bound.add_argument("--n", type=positive_int, nargs="+", required=True, help="pipe counts")
+    bound.add_argument(
+        "--eps-range", type=non_negative_float, nargs=2, metavar=("A", "B"), required=True
+    )
     bound.add_argument(
         "--out", required=True, metavar="FILE",
         help="boundary file (JSON); with several --n it must contain {n}",
@@ -237,11 +274,11 @@ def register_cli(subparsers: Any) -> None:
         "--plot", metavar="PNG", help="Fig. 8 with the regions shaded ({n} as for --out)"
     )
     bound.add_argument(
-        "--samples", type=int, default=DEFAULT_STICK_SLIP_SAMPLES,
+        "--samples", type=positive_int, default=DEFAULT_STICK_SLIP_SAMPLES,
         help=f"eps samples of F2 and GR-SL (default {DEFAULT_STICK_SLIP_SAMPLES})",
     )
     bound.add_argument(
-        "--search-fractions", type=float, nargs=2, metavar=("A", "B"),
+        "--search-fractions", type=positive_float, nargs=2, metavar=("A", "B"),
         default=list(DEFAULT_SEARCH_FRACTIONS),
         help="search F2/GR-SL for ups in [A, B] x mu_sb eps (default 0.6 1.2)",
     )
@@ -250,42 +287,52 @@ def register_cli(subparsers: Any) -> None:
         help="only H, F1 and BEB (the file lists F2 and GR-SL as missing)",
     )
     bound.add_argument(
-        "--mark", type=float, nargs=2, action="append", default=[], metavar=("EPS", "UPS"),
+        "--mark", type=finite_float, nargs=2, action="append", default=[],
+        metavar=("EPS", "UPS"),
         help="mark a test point on the plot (repeatable)",
     )
     _add_parallel_options(bound)
     bound.set_defaults(func=_run_boundaries)
 
     region = subparsers.add_parser(
-        "region", help="region, coexisting attractors and margins at an operating point"
+        "region", help="region, coexisting attractors and margins at an operating point",
+        epilog=epilog, formatter_class=formatter,
     )
     region.add_argument("--file", nargs="+", required=True, help="boundary files")
-    region.add_argument("--n", type=int, required=True, help="pipe count (interpolated)")
-    region.add_argument("--eps", type=float, required=True)
-    region.add_argument("--ups", type=float, required=True)
+    region.add_argument("--n", type=positive_int, required=True, help="pipe count (interpolated)")
+    region.add_argument("--eps", type=non_negative_float, required=True)
+    region.add_argument("--ups", type=finite_float, required=True)
     region.add_argument(
         "--verify", action="store_true",
         help="simulate from a proposed start for each attractor and report what it reaches",
     )
-    region.add_argument("--json", action="store_true", help="print the report as JSON")
+    region.add_argument(
+        "--json", type=json_target, nargs="?", const=STDOUT, metavar="FILE",
+        help="the report as JSON: alone or '-' on standard output (only JSON), or to FILE",
+    )
     region.set_defaults(func=_run_region)
 
-    basins = subparsers.add_parser("basins", help="basins of attraction (Fig. 5)")
-    basins.add_argument("--n", type=int, default=1, help="number of pipes (default 1)")
-    basins.add_argument("--eps", type=float, required=True)
-    basins.add_argument("--ups", type=float, required=True)
-    basins.add_argument("--grid", type=int, nargs=2, default=[60, 40], metavar=("NX", "NY"),
+    basins = subparsers.add_parser(
+        "basins", help="basins of attraction (Fig. 5)", epilog=epilog, formatter_class=formatter
+    )
+    basins.add_argument("--n", type=positive_int, default=1, help="number of pipes (default 1)")
+    basins.add_argument("--eps", type=non_negative_float, required=True)
+    basins.add_argument("--ups", type=finite_float, required=True)
+    basins.add_argument("--grid", type=positive_int, nargs=2, default=[60, 40],
+                        metavar=("NX", "NY"),
                         help="cells along speed and twist scale (default 60 40)")
-    basins.add_argument("--speed-range", type=float, nargs=2, metavar=("A", "B"),
+    basins.add_argument("--speed-range", type=non_negative_float, nargs=2, metavar=("A", "B"),
                         help="initial rigid-rotation speeds (default 0 to 2 w_c)")
-    basins.add_argument("--twist-range", type=float, nargs=2, metavar=("A", "B"),
+    basins.add_argument("--twist-range", type=finite_float, nargs=2, metavar=("A", "B"),
                         help="initial twist scales (default 0 to 1.5)")
-    basins.add_argument("--transient", type=float, help="default 20 T_slow")
-    basins.add_argument("--window", type=float, help="each of the two windows, default 3 T_slow")
-    basins.add_argument("--max-step", type=float, default=BasinSettings().max_step)
-    basins.add_argument("--chunk", type=int, default=BasinSettings().chunk_size,
+    basins.add_argument("--transient", type=positive_float, help="default 20 T_slow")
+    basins.add_argument("--window", type=positive_float,
+                        help="each of the two windows, default 3 T_slow")
+    basins.add_argument("--max-step", type=positive_float, default=BasinSettings().max_step)
+    basins.add_argument("--chunk", type=positive_int, default=BasinSettings().chunk_size,
                         help="cells per task")
-    basins.add_argument("--json", metavar="FILE", help="write labels and fractions as JSON")
+    basins.add_argument("--json", type=json_target, metavar="FILE",
+                        help="write labels and fractions as JSON ('-': stdout)")
     basins.add_argument("--plot", metavar="PNG", help="write the Fig. 5-style picture")
     _add_parallel_options(basins)
     basins.set_defaults(func=_run_basins)

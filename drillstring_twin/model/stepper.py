@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -149,29 +150,57 @@ def simulate(
     Returns the sampled trajectory and the event log; a Zeno sequence ends the run early
     with ``status = 1`` and a message.
     """
+    return next(simulate_pieces(system, initial, point, t_end, output_interval, max_step))
+
+
+def simulate_pieces(
+    system: DrillString,
+    initial: HybridState,
+    point: OperatingPoint,
+    t_end: float,
+    output_interval: float = 0.01,
+    max_step: float = DEFAULT_STEP,
+    piece_intervals: int | None = None,
+) -> Iterator[Trajectory]:
+    """:func:`simulate` in pieces of at most ``piece_intervals`` output intervals (all in one
+    piece by default), for runs too long to hold in memory.
+
+    Each piece is a trajectory from its own start, which is the last sample of the piece
+    before, with the events inside it; the samples are those :func:`simulate` takes. A Zeno
+    sequence ends the last piece with ``status = 1``.
+    """
     check_positive("t_end", t_end - initial.time)
     check_positive("output_interval", output_interval)
     n_intervals = max(1, int(np.ceil((t_end - initial.time) / output_interval - 1e-9)))
     interval = (t_end - initial.time) / n_intervals
+    per_piece = n_intervals if piece_intervals is None else piece_intervals
+    if isinstance(per_piece, bool) or not isinstance(per_piece, int) or per_piece < 1:
+        raise ParameterError(f"piece_intervals must be an integer >= 1, got {piece_intervals!r}")
     stepper = Stepper(system, initial, max_step)
-    times = [initial.time]
-    states = [initial.y.copy()]
-    modes = [int(initial.mode)]
-    events: list[Event] = []
-    status, message = 0, "reached t_end"
-    for _ in range(n_intervals):
-        try:
-            events.extend(stepper.advance(interval, point))
-        except ZenoError as error:
-            status, message = 1, str(error)
-            break
-        times.append(stepper.state.time)
-        states.append(stepper.state.y.copy())
-        modes.append(int(stepper.state.mode))
-    return Trajectory(
-        np.array(times), np.array(states), np.array(modes, dtype=np.int64), events, system,
-        point, stepper.state.copy(), status, message,
-    )
+    remaining = n_intervals
+    while remaining > 0:
+        start = stepper.state.copy()
+        times = [start.time]
+        states = [start.y.copy()]
+        modes = [int(start.mode)]
+        events: list[Event] = []
+        status, message = 0, ""
+        for _ in range(min(per_piece, remaining)):
+            try:
+                events.extend(stepper.advance(interval, point))
+            except ZenoError as error:
+                status, message = 1, str(error)
+                break
+            times.append(stepper.state.time)
+            states.append(stepper.state.y.copy())
+            modes.append(int(stepper.state.mode))
+        remaining = 0 if status else remaining - (len(times) - 1)
+        if not status:
+            message = "reached t_end" if remaining == 0 else "continues in the next piece"
+        yield Trajectory(
+            np.array(times), np.array(states), np.array(modes, dtype=np.int64), events, system,
+            point, stepper.state.copy(), status, message,
+        )
 
 
 @dataclass
