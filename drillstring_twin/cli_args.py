@@ -105,6 +105,22 @@ def check_increasing(flag: str, pair: Sequence[float]) -> tuple[float, float]:
     return low, high
 
 
+def add_sweep_arguments(parser: argparse.ArgumentParser, json_help: str) -> None:
+    """``--n``, ``--vary``, ``--fixed``, ``--range`` and ``--json`` of a one-parameter sweep
+    (``equilibria``, ``bifurcation``); check the range with :func:`check_sweep`."""
+    parser.add_argument("--n", type=positive_int, default=1, help="number of pipes (default 1)")
+    parser.add_argument("--vary", choices=("eps", "ups"), required=True)
+    parser.add_argument(
+        "--fixed", type=positive_float, required=True, help="value of the other command"
+    )
+    parser.add_argument(
+        "--range", type=non_negative_float, nargs=2, metavar=("A", "B"), required=True
+    )
+    parser.add_argument(
+        "--json", type=json_target, metavar="FILE", help=f"{json_help} ('-': stdout)"
+    )
+
+
 def check_sweep(bounds: Sequence[float]) -> tuple[float, float]:
     """The ``--range A B`` of a sweep: two different numbers (either order)."""
     low, high = bounds

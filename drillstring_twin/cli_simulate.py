@@ -18,6 +18,7 @@ from . import model
 from .cli_args import (
     EXIT_FAILED,
     EXIT_OK,
+    add_sweep_arguments,
     check,
     check_sweep,
     finite_float,
@@ -259,15 +260,5 @@ def register_cli(subparsers: Any, epilog: str) -> None:
         "equilibria", help="sweep the equilibria; print H, F1 and BEB", epilog=epilog,
         formatter_class=formatter,
     )
-    eq.add_argument("--n", type=positive_int, default=1, help="number of pipes (default 1)")
-    eq.add_argument("--vary", choices=("eps", "ups"), required=True)
-    eq.add_argument(
-        "--fixed", type=positive_float, required=True, help="value of the other parameter"
-    )
-    eq.add_argument(
-        "--range", type=non_negative_float, nargs=2, metavar=("A", "B"), required=True
-    )
-    eq.add_argument(
-        "--json", type=json_target, metavar="FILE", help="write the points as JSON ('-': stdout)"
-    )
+    add_sweep_arguments(eq, "write the points as JSON")
     eq.set_defaults(func=_run_equilibria)

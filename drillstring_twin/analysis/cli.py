@@ -16,11 +16,8 @@ from ..cli_args import (
     EXIT_FAILED,
     EXIT_INTERRUPTED,
     EXIT_OK,
+    add_sweep_arguments,
     check_sweep,
-    json_target,
-    non_negative_float,
-    positive_float,
-    positive_int,
 )
 from ..model import DrillString, ModelParameters
 from ..output import ProgressLines, text_stream, write_json
@@ -142,18 +139,7 @@ def register_cli(subparsers: Any, epilog: str = "") -> None:
         help="one-parameter bifurcation diagram: equilibria, stick-slip and torsional cycles",
         epilog=epilog, formatter_class=formatter,
     )
-    bif.add_argument("--n", type=positive_int, default=1, help="number of pipes (default 1)")
-    bif.add_argument("--vary", choices=("eps", "ups"), required=True)
-    bif.add_argument(
-        "--fixed", type=positive_float, required=True, help="value of the other command"
-    )
-    bif.add_argument(
-        "--range", type=non_negative_float, nargs=2, metavar=("A", "B"), required=True
-    )
-    bif.add_argument(
-        "--json", type=json_target, metavar="FILE",
-        help="write branches and points ('-': stdout)",
-    )
+    add_sweep_arguments(bif, "write branches and points")
     bif.add_argument("--plot", metavar="PNG", help="write the Fig. 4-style diagram")
     bif.add_argument("--quiet", action="store_true", help="no progress on standard error")
     bif.set_defaults(func=_run_bifurcation)
