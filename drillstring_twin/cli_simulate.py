@@ -116,7 +116,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
     run = run_bounded(
         system, start, point, t_end, window, output_interval=args.output_interval,
         max_step=args.step, keep_record=bool(args.plot), limits=limits,
-        progress=lambda tau: progress(f"tau = {tau:.6g} of {t_end:.6g}"),
+        progress=lambda tau: progress(f"tau = {tau:.6g} of {t_end:.6g} ({tau / t_end:.2%})"),
     )
     trajectory = run.window
     if trajectory.status != 0:
