@@ -5,9 +5,10 @@ Each is an ``argparse`` ``type=``: it converts the text or raises
 ``drillstring-twin COMMAND: error: argument --FLAG: ...`` with exit code 2, so every message
 names the flag. NaN and infinity are refused everywhere, as the model refuses them.
 Checks between two arguments (``--window`` against ``--t-end``, ``A < B`` of a range) use
-:func:`check`, which raises a :class:`ArgumentRangeError` naming the flag (exit code 2 as well).
+:func:`check`, which raises an :class:`ArgumentRangeError` naming the flag (exit code 2 as well).
 
-Imports nothing heavy, so that the command can catch Ctrl-C while the model loads.
+Imports nothing of the package (the analysis layer uses it too) and nothing heavy, so that
+the command can catch Ctrl-C while the model loads.
 """
 
 from __future__ import annotations
