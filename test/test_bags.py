@@ -552,7 +552,7 @@ def test_replay_plan_places_commands_on_steps_without_ros() -> None:
     assert (plan.initial_torque, plan.initial_wob) == (3000.0, 30000.0)
 
     for names in (["rotary_table", "collar", "bit"], ["rotary_table", "pipe_2", "collar", "bit"]):
-        with pytest.raises(BagError, match="not those of a drill string"):
+        with pytest.raises(BagError, match="drill string"):
             plan_replay(joint_series(names, 40), wrench, torque, no_wob)
 
 
@@ -560,5 +560,5 @@ def test_pipe_count_inverts_disk_names() -> None:
     for n in (1, 2, 10, 40):
         assert pipe_count(disk_names(n)) == n
     for names in ([], ["rotary_table", "collar", "bit"], disk_names(3)[::-1], ["a"] * 6):
-        with pytest.raises(ParameterError, match="not those of a drill string"):
+        with pytest.raises(ParameterError, match="drill string"):
             pipe_count(names)

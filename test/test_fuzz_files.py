@@ -476,13 +476,6 @@ def test_scenario_profiles_on_damaged_files(profile_text: bytes, tmp_path: Path)
     check()
 
 
-@pytest.mark.xfail(
-    reason="known, not fixed here (analysis/boundary_file.py, boundaries developer): "
-    "read_boundaries builds the model of any recorded n_pipes, so n_pipes = 2**40 runs out "
-    "of memory (MemoryError) instead of a BoundaryFileError; it needs an upper bound on n",
-    raises=MemoryError,
-    strict=True,
-)
 def test_read_boundaries_refuses_an_absurd_pipe_count(boundary_text: bytes, tmp_path: Path) -> None:
     document = json.loads(boundary_text)
     document.pop("content_sha256")
