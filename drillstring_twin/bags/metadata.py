@@ -9,6 +9,7 @@ channel of each topic carries the same list, dumped to a YAML string, under
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -120,10 +121,12 @@ def bag_metadata(
     topics: list[TopicCount],
     start_ns: int,
     end_ns: int,
+    custom_data: Mapping[str, str] | None = None,
 ) -> dict[str, Any]:
     """The content of ``rosbag2_bagfile_information`` for a one-file MCAP bag.
 
-    ``start_ns`` and ``end_ns`` are the first and last log times (ignored without messages).
+    ``start_ns`` and ``end_ns`` are the first and last log times (ignored without messages);
+    ``custom_data``: rosbag2's map of the recorder's own key-value strings.
     """
     count = sum(item.message_count for item in topics)
     start = start_ns if count else 0
@@ -158,7 +161,7 @@ def bag_metadata(
                 "message_count": count,
             }
         ],
-        "custom_data": None,
+        "custom_data": dict(custom_data) if custom_data else None,
         "ros_distro": ROS_DISTRO,
     }
 

@@ -13,6 +13,7 @@ import math
 import queue
 import threading
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cache
 from importlib.metadata import PackageNotFoundError, version
@@ -92,9 +93,10 @@ def finish_bag(
     counts: list[TopicCount],
     start_ns: int,
     end_ns: int,
+    custom_data: Mapping[str, str] | None = None,
 ) -> dict[str, Any]:
     """Close the MCAP file (with rosbag2's metadata record) and write ``metadata.yaml``."""
-    information = bag_metadata(storage_name, counts, start_ns, end_ns)
+    information = bag_metadata(storage_name, counts, start_ns, end_ns, custom_data)
     writer.add_metadata(
         ROSBAG2_METADATA_RECORD, {"serialized_metadata": dump_metadata(information)}
     )
@@ -199,8 +201,9 @@ class BagWriter:
         """Hand over one serialized message (cheap: the writer thread does the work)."""
         self._queue.put((topic, log_time_ns, publish_time_ns, data, sequence & 0xFFFFFFFF))
 
-    def close(self) -> BagSummary:
-        """Write everything handed over, the MCAP summary and ``metadata.yaml``."""
+    def close(self, custom_data: Mapping[str, str] | None = None) -> BagSummary:
+        """Write everything handed over, the MCAP summary and ``metadata.yaml`` (with
+        ``custom_data``, rosbag2's map of key-value strings, if given)."""
         if self._summary is None:
             self._queue.put(_Stop())
             self._thread.join()
@@ -208,7 +211,7 @@ class BagWriter:
                 raise BagError(f"writing {self.storage_path} failed: {self._error}") from (
                     self._error
                 )
-            self._summary = self._finish()
+            self._summary = self._finish(custom_data)
         return self._summary
 
     def _run(self) -> None:
@@ -274,7 +277,7 @@ class BagWriter:
         self._start_ns = min(self._start_ns, log_time_ns)
         self._end_ns = max(self._end_ns, log_time_ns)
 
-    def _finish(self) -> BagSummary:
+    def _finish(self, custom_data: Mapping[str, str] | None) -> BagSummary:
         counts = [
             TopicCount(topic, count)
             for topic, count in zip(self._topics, self._counts, strict=True)
@@ -287,6 +290,7 @@ class BagWriter:
             counts,
             self._start_ns,
             self._end_ns,
+            custom_data,
         )
         return BagSummary(
             path=self.path,

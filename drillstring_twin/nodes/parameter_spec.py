@@ -13,7 +13,8 @@ from dataclasses import dataclass
 from enum import StrEnum
 from typing import Any
 
-ParameterValue = bool | int | float | str
+ParameterValue = bool | int | float | str | tuple[str, ...]
+"""A parameter's value; a tuple default declares a string array (rclpy returns a list)."""
 
 
 class Apply(StrEnum):
@@ -47,6 +48,10 @@ class ParameterSpec:
     def descriptor_refusal(self, value: Any) -> str | None:
         """What the ROS descriptor refuses (type, finite, range), or None."""
         expected = type(self.default)
+        if expected is tuple:
+            if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+                return f"{self.name} must be a list of strings, got {value!r}"
+            return None
         if type(value) is not expected:  # bool is not int, int is not float (ROS typing)
             return (
                 f"{self.name} must be of type {expected.__name__}, "

@@ -4,28 +4,47 @@ Subscribes to each topic serialized (``raw=True``, nothing decoded) as soon as a
 appears, with a QoS that matches every publisher's offer (reliable only if all offer it,
 transient-local only if all offer it, as ``ros2 bag record`` does), and records the offered
 profiles. A writer thread owns the file (:class:`drillstring_twin.bags.BagWriter`); the
-callbacks only enqueue. SIGINT or SIGTERM close the bag cleanly.
+recorder only hands messages over, and drops (and counts) what arrives while the writer
+is ``max_backlog`` messages behind. SIGINT or SIGTERM close the bag cleanly.
+
+Receiving: one executor wake-up per message costs about 0.3 ms of CPU here, which would
+cap the recorder near 3 kHz. So the subscriptions live on a helper node that no executor
+spins, and a timer takes every queued message of each of them every ``DRAIN_PERIOD``
+through rclpy's semi-internal ``Subscription.handle.take_message`` (the call the executor
+itself makes). If that call is not there or has another signature (probed at start-up),
+or with ``drain_queues:=false``, the subscriptions are spun by the executor instead, one
+callback per message (public API; ``bench/bench_recorder.py --paths`` compares the two).
 
     recorder --ros-args -p output:=bags/run1 -p compression:=zstd
 """
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import signal
 import sys
 import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.exceptions import NameValidationException, ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    NameValidationException,
+    ParameterException,
+)
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
 from rclpy.utilities import try_shutdown
+from std_msgs.msg import String
 
 from drillstring_twin.bags import (
     COMPRESSIONS,
@@ -40,17 +59,23 @@ from drillstring_twin.bags import (
 )
 
 from .interface import (
+    ADVISORY_TOPIC,
     BIT_TORQUE_TOPIC,
     CLOCK_TOPIC,
     DIAGNOSTICS_TOPIC,
     JOINT_STATES_TOPIC,
+    RECOMMENDED_SURFACE_TORQUE_TOPIC,
+    RECOMMENDED_WOB_TOPIC,
     REGIME_TOPIC,
     SURFACE_TORQUE_TOPIC,
     WOB_TOPIC,
 )
+from .parameter_spec import Apply, ParameterSpec, ParameterValue
+from .parameters import ParameterGate
+from .runtime import spin_until_shutdown
 
 RECORDER_NODE_NAME = "drillstring_recorder"
-DEFAULT_TOPICS = [
+DEFAULT_TOPICS = (
     JOINT_STATES_TOPIC,
     BIT_TORQUE_TOPIC,
     REGIME_TOPIC,
@@ -58,18 +83,67 @@ DEFAULT_TOPICS = [
     WOB_TOPIC,
     DIAGNOSTICS_TOPIC,
     CLOCK_TOPIC,
-    "advisory",
-    "advisor/recommended_surface_torque",
-    "advisor/recommended_wob",
-]
+    ADVISORY_TOPIC,
+    RECOMMENDED_SURFACE_TORQUE_TOPIC,
+    RECOMMENDED_WOB_TOPIC,
+)
 SUBSCRIPTION_DEPTH = 1000
-"""Keep-last depth of every subscription: 1 s at 1 kHz of slack if the executor stalls."""
+"""Keep-last depth of every subscription: 1 s at 1 kHz of slack if the recorder stalls."""
 DISCOVERY_PERIOD = 0.1
 """Seconds between looks at the ROS graph for publishers on topics not recorded yet."""
-BURST = 1000
-"""Most messages one callback takes from its subscription before it yields to the others."""
+DRAIN_PERIOD = 0.02
+"""Seconds between two takes of every subscription's queue (20 ms: 20 messages at 1 kHz)."""
 HEALTH_PERIOD = 1.0
 BACKLOG_WARNING = 10_000
+DROPPED_KEY = "drillstring_recorder.dropped_messages"
+"""``custom_data`` key in metadata.yaml: messages dropped with the writer at its backlog
+limit (per topic: this key + ``.`` + topic name)."""
+
+
+def _start_up(name: str, default: ParameterValue, unit: str, description: str,
+              **limits: Any) -> ParameterSpec:  # fmt: skip
+    return ParameterSpec(name, default, unit, description, apply=Apply.START_UP, **limits)
+
+
+RECORDER_SPECS: dict[str, ParameterSpec] = {
+    spec.name: spec
+    for spec in (
+        _start_up(
+            "output", "", "path",
+            "bag directory to create (must not exist); default bags/drillstring_<date>_<time>",
+        ),
+        _start_up(
+            "topics", DEFAULT_TOPICS, "-",
+            "topics to record (relative names resolve in the node's namespace)",
+        ),
+        _start_up(
+            "compression", "none", "-", "MCAP chunk compression",
+            choices=tuple(sorted(COMPRESSIONS)),
+        ),
+        _start_up(
+            "chunk_size", DEFAULT_CHUNK_SIZE, "bytes",
+            "MCAP chunk size (a chunk also closes chunk_interval after it opened)",
+            low=1024, high=1 << 30,
+        ),
+        _start_up(
+            "chunk_interval", DEFAULT_CHUNK_INTERVAL, "s",
+            "seconds after which an open chunk is written out: at most this much is lost "
+            "if the recorder is killed", low=0.01, high=60.0,
+        ),
+        _start_up(
+            "max_backlog", 100_000, "messages",
+            "messages handed to the bag writer and not yet written, at most; what arrives "
+            "beyond is dropped, counted, logged and noted in metadata.yaml custom_data",
+            low=100, high=10_000_000,
+        ),
+        _start_up(
+            "drain_queues", True, "-",
+            "take queued messages on a timer through rclpy's semi-internal take_message "
+            "(false: one executor callback per message, public API)",
+        ),
+    )
+}
+"""Every parameter of the recorder (all read-only: set at start)."""
 
 
 class RecorderError(RuntimeError):
@@ -114,26 +188,80 @@ def requested_qos(offers: list[QoSProfile]) -> QoSProfile:
     )
 
 
-def _read_only(description: str, **ranges: Any) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description, read_only=True, **ranges)
+def _refusal(values: Mapping[str, ParameterValue]) -> str | None:
+    """Why a set of recorder parameter values is refused, or None."""
+    for name, spec in RECORDER_SPECS.items():
+        reason = spec.refusal(values[name])
+        if reason is not None:
+            return reason
+    if not values["topics"]:
+        return "topics must name at least one topic"
+    return None
 
 
-class _Receiver:
-    """Subscription callback: hands the message, and any others already waiting, to the writer.
+@dataclass(frozen=True)
+class RecorderSettings:
+    """A validated set of recorder parameters (see :data:`RECORDER_SPECS`)."""
 
-    The executor wakes up once per message, which costs far more than the message itself;
-    taking the queued messages of the same subscription right away (as the executor would,
-    through the same ``take_message`` call) lets one wake-up serve a burst.
-    """
+    output: str
+    topics: tuple[str, ...]
+    compression: str
+    chunk_size: int
+    chunk_interval: float
+    max_backlog: int
+    drain_queues: bool
 
-    def __init__(self, writer: BagWriter, handle: int, msg_type: Any) -> None:
-        self._write = writer.write
+    @classmethod
+    def from_values(cls, values: Mapping[str, Any]) -> RecorderSettings:
+        """Validate the values; raise BagError with the reason."""
+        reason = _refusal(values)
+        if reason is None and not values["output"]:
+            reason = "output must name a bag directory"
+        if reason is not None:
+            raise BagError(reason)
+        return cls(**{**{name: values[name] for name in RECORDER_SPECS},
+                      "topics": tuple(values["topics"])})  # fmt: skip
+
+
+Take = Callable[[], "tuple[bytes, dict[str, Any]] | None"]
+"""Takes one queued message (serialized bytes, message info) of a subscription, or None."""
+
+
+def queued_taker(subscription: Subscription) -> Take:
+    """A :data:`Take` for ``subscription`` (created with ``raw=True``) through rclpy's
+    semi-internal ``handle.take_message``; AttributeError when rclpy has no such call.
+    (A changed signature shows as TypeError when it is called.)"""
+    handle = subscription.handle
+    take_message = handle.take_message
+    msg_type = subscription.msg_type
+
+    def take() -> tuple[bytes, dict[str, Any]] | None:
+        with handle:
+            taken: tuple[bytes, dict[str, Any]] | None = take_message(msg_type, True)
+            return taken
+
+    return take
+
+
+class TopicRecorder:
+    """One recorded topic: hands its messages to the writer unless the writer is
+    ``max_backlog`` messages behind; then the message is dropped and counted."""
+
+    def __init__(self, writer: BagWriter, handle: int, max_backlog: int) -> None:
+        self._writer = writer
         self._handle = handle
-        self._msg_type = msg_type
-        self.subscription: Any = None
+        self._max_backlog = max_backlog
+        self.received = 0
+        self.dropped = 0
+        self.take: Take | None = None
 
-    def _store(self, data: bytes, info: dict[str, Any]) -> None:
-        self._write(
+    def __call__(self, data: bytes, info: dict[str, Any]) -> None:
+        """Record one message (the subscription callback of the public path)."""
+        self.received += 1
+        if self._writer.backlog >= self._max_backlog:
+            self.dropped += 1
+            return
+        self._writer.write(
             self._handle,
             info.get("received_timestamp") or time.time_ns(),
             info.get("source_timestamp") or 0,
@@ -141,15 +269,14 @@ class _Receiver:
             info.get("publication_sequence_number") or 0,
         )
 
-    def __call__(self, data: bytes, info: dict[str, Any]) -> None:
-        self._store(data, info)
-        handle = self.subscription.handle
-        with handle:
-            for _ in range(BURST):
-                taken = handle.take_message(self._msg_type, True)
-                if taken is None:
-                    return
-                self._store(*taken)
+    def drain(self) -> None:
+        """Record every message queued now (at most one queue depth)."""
+        assert self.take is not None
+        for _ in range(SUBSCRIPTION_DEPTH):
+            taken = self.take()
+            if taken is None:
+                return
+            self(*taken)
 
 
 class Recorder(Node):
@@ -158,57 +285,74 @@ class Recorder(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(RECORDER_NODE_NAME, **kwargs)
         self._logger = self.get_logger()  # type: ignore[no-untyped-call]
-        output = self.declare_parameter(
-            "output", default_output(), _read_only("bag directory to create (must not exist)")
-        ).value
-        topics = self.declare_parameter(
-            "topics",
-            DEFAULT_TOPICS,
-            _read_only("topics to record (relative names resolve in the node's namespace)"),
-        ).value
-        compression = self.declare_parameter(
-            "compression",
-            "none",
-            _read_only(f"MCAP chunk compression: {' or '.join(sorted(COMPRESSIONS))}"),
-        ).value
-        chunk_size = self.declare_parameter(
-            "chunk_size",
-            DEFAULT_CHUNK_SIZE,
-            _read_only(
-                "MCAP chunk size in bytes (a chunk also closes chunk_interval after it opened)",
-                integer_range=[IntegerRange(from_value=1024, to_value=1 << 30, step=1)],
-            ),
-        ).value
-        chunk_interval = self.declare_parameter(
-            "chunk_interval",
-            DEFAULT_CHUNK_INTERVAL,
-            _read_only(
-                "seconds after which an open chunk is written out: at most this much is lost "
-                "if the recorder is killed",
-                floating_point_range=[FloatingPointRange(from_value=0.01, to_value=60.0)],
-            ),
-        ).value
-        if not output:
-            raise BagError("output must name a bag directory")
-        if not topics:
-            raise BagError("topics must name at least one topic")
-        self._wanted = list(dict.fromkeys(self.resolve_topic_name(name) for name in topics))
-        self._writer = BagWriter(Path(output), compression, chunk_size, chunk_interval)
-        self._recorded: dict[str, Any] = {}
+        specs = dict(RECORDER_SPECS)
+        specs["output"] = dataclasses.replace(specs["output"], default=default_output())
+        self._parameter_gate = ParameterGate(self, specs, _refusal, self._accept, self._refuse)
+        settings = RecorderSettings.from_values(self._parameter_gate.values)
+        self._max_backlog = settings.max_backlog
+        self._wanted = list(dict.fromkeys(self.resolve_topic_name(t) for t in settings.topics))
+        compression, chunk_size = settings.compression, settings.chunk_size
+        chunk_interval = settings.chunk_interval
+        # the subscriptions' node: never spun when its queues are drained on the timer
+        self._receiver = Node(
+            f"_{self.get_name()}_receiver", context=self.context,
+            namespace=self.get_namespace(), start_parameter_services=False,
+        )
+        self.drains_queues = settings.drain_queues and self._probe_take()
+        self._writer = BagWriter(Path(settings.output), compression, chunk_size, chunk_interval)
+        self._recorded: dict[str, tuple[Subscription, TopicRecorder]] = {}
         self._rejected: set[str] = set()
         self._last_backlog_warning = 0.0
+        self._reported_drops = 0
         self._discovery = self.create_timer(DISCOVERY_PERIOD, self._discover)
         self.create_timer(HEALTH_PERIOD, self._check_health)
+        if self.drains_queues:
+            self.create_timer(DRAIN_PERIOD, self._drain)
         self._logger.info(
             f"recording to {self._writer.path} (compression {compression}, chunks of "
-            f"{chunk_size} bytes or {chunk_interval:g} s); topics: {', '.join(self._wanted)}"
+            f"{chunk_size} bytes or {chunk_interval:g} s, at most {self._max_backlog} "
+            f"messages behind); topics: {', '.join(self._wanted)}"
         )
         self._discover()
+
+    @property
+    def receiver_node(self) -> Node:
+        """The node of the subscriptions: add it to the executor unless the recorder
+        drains the queues itself (:attr:`drains_queues`)."""
+        return self._receiver
 
     @property
     def wanted_topics(self) -> list[str]:
         """The fully qualified names of the topics to record."""
         return list(self._wanted)
+
+    @property
+    def topic_counts(self) -> dict[str, tuple[int, int]]:
+        """Per recorded topic: (messages received, messages dropped)."""
+        return {t: (r.received, r.dropped) for t, (_, r) in self._recorded.items()}
+
+    def _accept(self, values: Mapping[str, ParameterValue], changed: list[Parameter]) -> None:
+        """Nothing to do: every parameter is read-only."""
+
+    def _refuse(self, reason: str) -> None:
+        self._logger.warning(f"parameter change refused: {reason}")
+
+    def _probe_take(self) -> bool:
+        """Whether rclpy's take_message works as :func:`queued_taker` expects."""
+        probe = self._receiver.create_subscription(
+            String, "~/_take_probe", lambda message: None, 1, raw=True
+        )
+        try:
+            queued_taker(probe)()
+        except (AttributeError, TypeError) as error:
+            self._logger.warning(
+                f"rclpy's Subscription.handle.take_message is not usable ({error!r}): "
+                "one executor callback per message instead (public API, slower)"
+            )
+            return False
+        finally:
+            self._receiver.destroy_subscription(probe)
+        return True
 
     def _discover(self) -> None:
         """Subscribe to wanted topics that have publishers now."""
@@ -245,12 +389,14 @@ class Recorder(Node):
             self._rejected.add(topic)
             return
         qos = requested_qos(offers)
-        receiver = _Receiver(self._writer, handle, msg_type)
+        recorder = TopicRecorder(self._writer, handle, self._max_backlog)
         # rclpy passes the message info as well to a callback that takes two arguments
-        receiver.subscription = self.create_subscription(
-            msg_type, topic, receiver, qos, raw=True  # type: ignore[arg-type]
+        subscription = self._receiver.create_subscription(
+            msg_type, topic, recorder, qos, raw=True  # type: ignore[arg-type]
         )
-        self._recorded[topic] = receiver.subscription
+        if self.drains_queues:
+            recorder.take = queued_taker(subscription)
+        self._recorded[topic] = (subscription, recorder)
         if len({(q.reliability, q.durability) for q in offers}) > 1:
             self._logger.warning(
                 f"publishers of {topic} offer different QoS; subscribed "
@@ -260,6 +406,15 @@ class Recorder(Node):
             f"recording {topic} [{type_names[0]}] from {len(publishers)} publisher(s), "
             f"{qos.reliability.name.lower()}/{qos.durability.name.lower()}"
         )
+
+    def _drain(self) -> None:
+        for _, recorder in self._recorded.values():
+            recorder.drain()
+
+    @property
+    def dropped(self) -> int:
+        """Messages dropped so far because the writer was ``max_backlog`` behind."""
+        return sum(recorder.dropped for _, recorder in self._recorded.values())
 
     def _check_health(self) -> None:
         if self._writer.error is not None:
@@ -271,19 +426,48 @@ class Recorder(Node):
         if backlog > BACKLOG_WARNING and now - self._last_backlog_warning > 10.0:
             self._last_backlog_warning = now
             self._logger.warning(f"the bag writer is {backlog} messages behind")
+        dropped = self.dropped
+        if dropped > self._reported_drops:
+            self._logger.warning(
+                f"dropped {dropped - self._reported_drops} messages in the last "
+                f"{HEALTH_PERIOD:g} s ({dropped} in all): the bag writer is at its limit of "
+                f"{self._max_backlog} messages behind"
+            )
+            self._reported_drops = dropped
 
     def close(self) -> BagSummary:
-        """Stop subscribing, write everything received, and close the bag."""
-        for subscription in self._recorded.values():
-            self.destroy_subscription(subscription)
-        summary = self._writer.close()
+        """Stop subscribing, write everything handed over, and close the bag (with the
+        dropped counts in metadata.yaml ``custom_data``)."""
+        if self.drains_queues and self.context.ok():
+            self._drain()  # what arrived since the last tick
+        for subscription, _ in self._recorded.values():
+            self._receiver.destroy_subscription(subscription)
+        custom_data = {DROPPED_KEY: str(self.dropped)}
+        custom_data.update(
+            {f"{DROPPED_KEY}.{topic}": str(r.dropped) for topic, (_, r) in self._recorded.items()}
+        )
+        return self._writer.close(custom_data)
+
+    def destroy_node(self) -> None:
+        """Destroy the subscriptions' node too."""
+        self._receiver.destroy_node()
+        super().destroy_node()  # type: ignore[no-untyped-call]
+
+    def closing_report(self, summary: BagSummary) -> str:
+        """What :meth:`close` did, in one line."""
         unseen = [t for t in self._wanted if t not in self._recorded]
-        self._logger.info(
+        dropped = {t: r.dropped for t, (_, r) in self._recorded.items() if r.dropped}
+        return (
             f"closed {summary.path}: {summary.message_count} messages in "
             f"{summary.duration_ns / 1e9:.3f} s on {len(summary.topics)} topics"
+            + (
+                f"; DROPPED {sum(dropped.values())} (writer {self._max_backlog} behind): "
+                + ", ".join(f"{t} {n}" for t, n in dropped.items())
+                if dropped
+                else "; nothing dropped"
+            )
             + (f"; never published: {', '.join(unseen)}" if unseen else "")
         )
-        return summary
 
 
 def main(args: list[str] | None = None) -> int:
@@ -293,23 +477,24 @@ def main(args: list[str] | None = None) -> int:
     try:
         try:
             recorder = Recorder()
-        except (BagError, OSError, ParameterException, NameValidationException) as error:
+        except (
+            BagError, OSError, ParameterException, NameValidationException,
+            InvalidParameterValueException, InvalidParameterTypeException,
+        ) as error:
             logger.error(f"cannot start: {error}")
             return 2
+        except KeyboardInterrupt:  # SIGINT while starting: nothing was recorded yet
+            return 130
+        executor = SingleThreadedExecutor()
+        executor.add_node(recorder)
+        if not recorder.drains_queues:
+            executor.add_node(recorder.receiver_node)
         status = 0
         try:
-            rclpy.spin(recorder)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
+            spin_until_shutdown(executor, recorder)
         except RecorderError as error:
             logger.error(str(error))
             status = 1
-        except RuntimeError as error:
-            # SIGINT/SIGTERM may shut the context down while the executor builds its wait
-            # set: rclpy then raises RCLError (a RuntimeError), a normal stop
-            if recorder.context.ok():
-                logger.error(f"recorder failed: {error!r}")
-                status = 1
         except Exception as error:  # keep what was recorded: close the bag below
             logger.error(f"recorder failed: {error!r}")
             status = 1
@@ -317,11 +502,18 @@ def main(args: list[str] | None = None) -> int:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         try:
-            recorder.close()
+            summary = recorder.close()
         except BagError as error:
+            summary = None
             logger.error(str(error))
             status = 1
-        recorder.destroy_node()  # type: ignore[no-untyped-call]
+        report = recorder.closing_report(summary) if summary is not None else ""
+        # Destroyed first: after SIGINT/SIGTERM the context is shut down, and a log line
+        # from a live node would try /rosout ("publisher's context is invalid").
+        executor.shutdown(timeout_sec=1.0)
+        recorder.destroy_node()
+        if report:
+            logger.info(report)
         return status
     finally:
         try_shutdown()
