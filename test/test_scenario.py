@@ -20,6 +20,7 @@ from drillstring_twin.nodes.scenario import (
     ScenarioProfile,
     format_summary,
     regime_visits,
+    resolve_profile,
 )
 
 SCALE = SIScale()
@@ -79,6 +80,102 @@ def _profile(**changes: object) -> dict[str, object]:
 def test_bad_profiles_are_refused(changes: dict[str, object], reason: str) -> None:
     with pytest.raises(ProfileError, match=reason):
         ScenarioProfile.from_mapping(_profile(**changes))
+
+
+@pytest.mark.parametrize(
+    ("changes", "field"),
+    [
+        ({"commands": {"surface_torque_nm": [[0.0, 1.0]], "wob_n": [[0.0, 1.0], [5.0, "x"]]}},
+         "commands.wob_n[1].value"),
+        ({"commands": {"surface_torque_nm": [[0.0, 1.0], [-1.0, 1.0]], "wob_n": [[0.0, 1.0]]}},
+         "commands.surface_torque_nm[1].time"),
+        ({"commands": {"surface_torque_nm": [[0.0, 1.0]], "wob_n": [[0.0, 1.0], [1.0, -5.0]]}},
+         "commands.wob_n[1].value"),
+        ({"commands": {"surface_torque_nm": [[0.0, 10**400]], "wob_n": [[0.0, 1.0]]}},
+         "commands.surface_torque_nm[0].value"),
+        ({"commands": {"surface_torque_nm": [[0.0, 1.0]], "wob_n": [7]}}, "commands.wob_n[0]"),
+        ({"duration_s": "long"}, "duration_s"),
+        ({"simulator": {"n_pipes": {"a": 1}}}, "simulator.n_pipes"),
+        ({"name": ["a", "b"]}, "name"),
+        ({"commands": None}, "commands"),
+    ],
+)
+def test_a_bad_field_is_named_with_its_file(
+    tmp_path: Path, changes: dict[str, object], field: str
+) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(_profile(**changes)))
+    with pytest.raises(ProfileError) as caught:
+        ScenarioProfile.load(path)
+    assert (caught.value.path, caught.value.field) == (path, field)
+    assert str(caught.value).startswith(f"{path}: {field}: ")
+
+
+@pytest.mark.parametrize(
+    "content",
+    [
+        b"\xff\xfe\x00garbage\x80",  # not UTF-8
+        b"commands: [unclosed",  # not YAML
+        b"- just\n- a list\n",  # not a mapping
+        b"",  # empty
+        b"[" * 5000 + b"]" * 5000,  # nested beyond the parser's depth
+        b"commands: {surface_torque_nm: [[0, 1]], wob_n: [[0, 1]]}\n\tduration_s: 3",
+    ],
+)
+def test_a_damaged_file_gives_a_profile_error_naming_it(tmp_path: Path, content: bytes) -> None:
+    path = tmp_path / "damaged.yaml"
+    path.write_bytes(content)
+    with pytest.raises(ProfileError) as caught:
+        ScenarioProfile.load(path)
+    assert caught.value.path == path
+    assert str(caught.value).startswith(f"{path}: ")
+
+
+def test_a_missing_profile_is_a_profile_error(tmp_path: Path) -> None:
+    with pytest.raises(ProfileError) as caught:
+        ScenarioProfile.load(tmp_path / "none.yaml")
+    assert caught.value.path == tmp_path / "none.yaml" and caught.value.field is None
+    with pytest.raises(ProfileError, match="no profile"):
+        resolve_profile("no_such_scenario")
+
+
+def test_the_scenario_node_refuses_a_bad_profile_with_exit_2(
+    tmp_path: Path, ros_domain_id: int
+) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(_profile(duration_s=-1.0)))
+    result = subprocess.run(
+        [sys.executable, "-P", "-m", "drillstring_twin.nodes.scenario", "--ros-args",
+         "-p", f"profile:={path}"],
+        capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert result.returncode == 2, result.stderr
+    assert f"{path}: duration_s: " in result.stderr
+    assert "Traceback" not in result.stderr
+    result = subprocess.run(
+        [sys.executable, "-P", "-m", "drillstring_twin.nodes.scenario", "--ros-args",
+         "-p", "command_rate_hz:=0.0"],
+        capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert result.returncode == 2, result.stderr
+    assert "command_rate_hz" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_main_job_sets_its_publish_rate_and_lets_the_profile_and_user_override(
+    repo_root: Path,
+) -> None:
+    from drillstring_twin.nodes.main_job import JOB_PUBLISH_RATE_HZ, simulator_arguments
+
+    profile = ScenarioProfile.from_mapping(_profile())
+
+    def rate(arguments: list[str]) -> str:
+        values = [a.split(":=")[1] for a in arguments if a.startswith("publish_rate_hz:=")]
+        return values[-1]  # the last one wins
+
+    assert rate(simulator_arguments(profile, 16.7, [])) == repr(JOB_PUBLISH_RATE_HZ)
+    own = ScenarioProfile.from_mapping(_profile(simulator={"publish_rate_hz": 50.0}))
+    assert rate(simulator_arguments(own, 16.7, [])) == "50.0"
+    assert rate(simulator_arguments(own, 16.7, ["publish_rate_hz:=100.0"])) == "100.0"
 
 
 def test_default_profile_sweeps_through_the_multistable_window(repo_root: Path) -> None:

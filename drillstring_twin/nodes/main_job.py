@@ -35,6 +35,14 @@ from .scenario import ProfileError, ScenarioProfile, resolve_profile
 STOP_TIMEOUT_S = 15.0
 """Wall seconds a process gets to exit after SIGINT before it is terminated."""
 
+JOB_PUBLISH_RATE_HZ = 20.0
+"""The simulator's state rate in the job (Hz of simulated time; a profile's ``simulator:``
+or ``-p publish_rate_hz:=...`` overrides it). At the job's real-time factor of about 17,
+the simulator's 100 Hz default would be 1.7 kHz of /clock, joint_states and bit_torque
+in wall time for the recorder, the advisor and the scenario, more than the 2 cores can
+serve; 20 Hz gives the same regime sequence through the Fig. 4 window (to within 0.1 s
+of the change times) and 20 samples per simulated second in the bag and its plot."""
+
 
 @dataclass(frozen=True)
 class JobProcess:
@@ -64,10 +72,12 @@ def _parameter(name: str, value: bool | int | float | str) -> list[str]:
 def simulator_arguments(
     profile: ScenarioProfile, real_time_factor: float, overrides: Sequence[str]
 ) -> list[str]:
-    """``--ros-args`` of the simulator: the config file, the profile's parameters and
-    initial commands, the pacing, and the user's ``name:=value`` overrides (last wins)."""
+    """``--ros-args`` of the simulator: the config file, the job's publish rate, the
+    profile's parameters and initial commands, the pacing, and the user's ``name:=value``
+    overrides (last wins)."""
     torque, wob = profile.commands_at(0.0)
     values: dict[str, bool | int | float | str] = {
+        "publish_rate_hz": JOB_PUBLISH_RATE_HZ,
         **profile.simulator,
         "initial_surface_torque_nm": torque,
         "initial_wob_n": wob,

@@ -12,7 +12,6 @@ ends, prints which regimes the twin passed through and when, and exits.
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
@@ -24,15 +23,18 @@ from typing import Any
 import numpy as np
 import rclpy
 import yaml
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.utilities import try_shutdown
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64, String
 from std_srvs.srv import SetBool
+
+from drillstring_twin.output import write_json
 
 from .interface import (
     CLOCK_QOS,
@@ -46,21 +48,47 @@ from .interface import (
     SURFACE_TORQUE_TOPIC,
     WOB_TOPIC,
 )
+from .parameter_spec import Apply, ParameterSpec, ParameterValue
+from .parameters import ParameterGate
 from .resources import config_file
+from .runtime import spin_until_shutdown
 
 SimulatorValue = bool | int | float | str
+PROFILE_KEYS = ("name", "description", "simulator", "commands", "duration_s")
+"""The keys of a profile file (``commands`` is required)."""
 
 
 class ProfileError(ValueError):
-    """A scenario profile is missing, unreadable or inconsistent."""
+    """A scenario profile is missing, unreadable, damaged or inconsistent.
+
+    The one error the profile reader raises (:meth:`ScenarioProfile.load`,
+    :meth:`ScenarioProfile.from_mapping`, :meth:`Breakpoints.parse`,
+    :func:`resolve_profile`). ``path`` is the file (None for data not read from a file),
+    ``field`` the offending entry, e.g. ``commands.wob_n[2].time`` (None when the file as
+    a whole is bad: unreadable, not YAML, not a mapping), ``reason`` what is wrong; the
+    message is ``path: field: reason``.
+    """
+
+    def __init__(self, reason: str, field: str | None = None, path: Path | None = None):
+        self.reason = reason
+        self.field = field
+        self.path = path
+        super().__init__(": ".join(str(p) for p in (path, field, reason) if p is not None))
+
+    def in_file(self, path: Path) -> ProfileError:
+        """The same error, attributed to the file ``path``."""
+        return ProfileError(self.reason, self.field, path)
 
 
-def _real(where: str, value: Any) -> float:
+def _real(field: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ProfileError(f"{where} must be a number, got {value!r}")
-    real = float(value)
+        raise ProfileError(f"must be a number, got {value!r}", field)
+    try:
+        real = float(value)
+    except OverflowError:
+        raise ProfileError(f"must be finite, got {value!r}", field) from None
     if not math.isfinite(real):
-        raise ProfileError(f"{where} must be finite, got {real}")
+        raise ProfileError(f"must be finite, got {real}", field)
     return real
 
 
@@ -73,22 +101,26 @@ class Breakpoints:
 
     @classmethod
     def parse(cls, name: str, raw: Any) -> Breakpoints:
-        """Read ``[[time, value], ...]``: times from 0, non-decreasing, each at most twice."""
+        """Read ``[[time, value], ...]``: times from 0, non-decreasing, each at most twice.
+        ``name`` is the field (e.g. ``commands.wob_n``) that errors name."""
         if not isinstance(raw, list) or not raw:
-            raise ProfileError(f"{name} must be a non-empty list of [time_s, value] pairs")
+            raise ProfileError("must be a non-empty list of [time_s, value] pairs", name)
         times, values = [], []
         for index, pair in enumerate(raw):
             if not isinstance(pair, list) or len(pair) != 2:
-                raise ProfileError(f"{name}[{index}] must be a [time_s, value] pair, got {pair!r}")
-            times.append(_real(f"{name}[{index}] time", pair[0]))
-            values.append(_real(f"{name}[{index}] value", pair[1]))
+                raise ProfileError(
+                    f"must be a [time_s, value] pair, got {pair!r}", f"{name}[{index}]"
+                )
+            times.append(_real(f"{name}[{index}].time", pair[0]))
+            values.append(_real(f"{name}[{index}].value", pair[1]))
         if times[0] != 0.0:
-            raise ProfileError(f"{name} must start at time 0, not {times[0]:g}")
+            raise ProfileError(f"must start at time 0, not {times[0]:g}", f"{name}[0].time")
         for index in range(1, len(times)):
+            where = f"{name}[{index}].time"
             if times[index] < times[index - 1]:
-                raise ProfileError(f"{name}: times must not decrease (at index {index})")
+                raise ProfileError("times must not decrease", where)
             if index >= 2 and times[index] == times[index - 2]:
-                raise ProfileError(f"{name}: time {times[index]:g} appears more than twice")
+                raise ProfileError(f"time {times[index]:g} appears more than twice", where)
         return cls(tuple(times), tuple(values))
 
     def value_at(self, t: float) -> float:
@@ -116,30 +148,43 @@ class ScenarioProfile:
 
     @classmethod
     def from_mapping(cls, data: Any, default_name: str = "scenario") -> ScenarioProfile:
-        """Validate the content of a profile file."""
+        """Validate the content of a profile file (ProfileError names the field)."""
         if not isinstance(data, Mapping):
-            raise ProfileError("a profile must be a mapping (name, commands, duration_s)")
-        unknown = set(data) - {"name", "description", "simulator", "commands", "duration_s"}
+            raise ProfileError(
+                f"a profile must be a mapping (name, commands, duration_s), got "
+                f"{type(data).__name__}"
+            )
+        unknown = set(map(str, data)) - set(PROFILE_KEYS)
         if unknown:
             raise ProfileError(f"unknown profile keys: {', '.join(sorted(unknown))}")
         commands = data.get("commands")
         if not isinstance(commands, Mapping) or set(commands) != {"surface_torque_nm", "wob_n"}:
-            raise ProfileError("commands must give exactly surface_torque_nm and wob_n")
-        torque = Breakpoints.parse("surface_torque_nm", commands["surface_torque_nm"])
-        wob = Breakpoints.parse("wob_n", commands["wob_n"])
+            raise ProfileError("must give exactly surface_torque_nm and wob_n", "commands")
+        torque = Breakpoints.parse(
+            "commands.surface_torque_nm", commands["surface_torque_nm"]
+        )
+        wob = Breakpoints.parse("commands.wob_n", commands["wob_n"])
         if min(wob.values) < 0.0:
-            raise ProfileError("wob_n must not be negative")
+            index = min(range(len(wob.values)), key=lambda k: wob.values[k])
+            raise ProfileError("must not be negative", f"commands.wob_n[{index}].value")
         last = max(torque.times[-1], wob.times[-1])
         duration = _real("duration_s", data.get("duration_s", last))
         if duration <= 0.0 or duration < last:
             raise ProfileError(
-                f"duration_s ({duration:g}) must be > 0 and cover every breakpoint ({last:g})"
+                f"{duration:g} must be > 0 and cover every breakpoint ({last:g})", "duration_s"
             )
         simulator = data.get("simulator", {}) or {}
-        if not isinstance(simulator, Mapping) or not all(
-            isinstance(value, (bool, int, float, str)) for value in simulator.values()
-        ):
-            raise ProfileError("simulator must map parameter names to scalar values")
+        if not isinstance(simulator, Mapping):
+            raise ProfileError("must map parameter names to scalar values", "simulator")
+        for key, value in simulator.items():
+            if not isinstance(key, str) or not isinstance(value, (bool, int, float, str)):
+                raise ProfileError(
+                    f"must map parameter names to scalar values, got {value!r}",
+                    f"simulator.{key}",
+                )
+        for key in ("name", "description"):
+            if key in data and not isinstance(data[key], (str, int, float)):
+                raise ProfileError(f"must be text, got {data[key]!r}", key)
         return cls(
             name=str(data.get("name", default_name)),
             description=str(data.get("description", "")),
@@ -151,15 +196,17 @@ class ScenarioProfile:
 
     @classmethod
     def load(cls, path: Path) -> ScenarioProfile:
-        """Read and validate a profile file."""
+        """Read and validate a profile file; ProfileError (with the file, and the field
+        when one is at fault) for a missing, unreadable, damaged or inconsistent file."""
         try:
             data = yaml.safe_load(path.read_text(encoding="utf-8"))
-        except (OSError, yaml.YAMLError) as error:
-            raise ProfileError(f"cannot read the profile {path}: {error}") from error
+        except (OSError, UnicodeError, yaml.YAMLError, RecursionError) as error:
+            reason = " ".join(str(error).split()) or type(error).__name__
+            raise ProfileError(f"cannot read the profile: {reason}", path=path) from error
         try:
             return cls.from_mapping(data, default_name=path.stem)
         except ProfileError as error:
-            raise ProfileError(f"{path}: {error}") from error
+            raise error.in_file(path) from error
 
     def commands_at(self, t: float) -> tuple[float, float]:
         """(surface torque in N m, WOB in N) at profile time ``t``."""
@@ -174,7 +221,7 @@ def resolve_profile(name_or_path: str) -> Path:
     packaged = config_file("scenarios", f"{name_or_path}.yaml")
     if packaged.is_file():
         return packaged
-    raise ProfileError(f"no profile {name_or_path!r} (not a file, not {packaged})")
+    raise ProfileError(f"no profile {name_or_path!r} (not a file, not {packaged})", path=path)
 
 
 @dataclass(frozen=True)
@@ -241,66 +288,74 @@ def format_summary(
     return "\n".join(lines)
 
 
+SCENARIO_SPECS: dict[str, ParameterSpec] = {
+    spec.name: spec
+    for spec in (
+        ParameterSpec(
+            "profile", "default", "-", "profile file, or a name in config/scenarios",
+            apply=Apply.START_UP,
+        ),
+        ParameterSpec(
+            "command_rate_hz", 10.0, "Hz of the node's clock", "command publishing rate",
+            0.1, 1000.0, apply=Apply.START_UP,
+        ),
+        ParameterSpec(
+            "simulator_pause_service", f"{SIMULATOR_NODE_NAME}/pause", "-",
+            "SetBool service called with false to start the simulator; empty: do not call",
+            apply=Apply.START_UP,
+        ),
+        ParameterSpec(
+            "startup_timeout_s", 60.0, "s (wall clock)", "how long to wait for the simulator",
+            0.1, 3600.0, apply=Apply.START_UP,
+        ),
+        ParameterSpec(
+            "min_command_subscribers", 1, "subscribers",
+            "start only when each command topic has this many subscribers (the simulator, "
+            "plus e.g. an advisor and a recorder)", 1, 100, apply=Apply.START_UP,
+        ),
+        ParameterSpec(
+            "min_state_subscribers", 0, "subscribers",
+            "start only when joint_states has this many subscribers", 0, 100,
+            apply=Apply.START_UP,
+        ),
+        ParameterSpec(
+            "summary_json", "", "path",
+            "also write the summary to this JSON file when the scenario ends ('' for none)",
+        ),
+    )
+}
+"""Every parameter of the scenario node (besides rclpy's ``use_sim_time``)."""
+
+
+def _refusal(values: Mapping[str, ParameterValue]) -> str | None:
+    """Why a set of scenario parameter values is refused, or None."""
+    for name, spec in SCENARIO_SPECS.items():
+        reason = spec.refusal(values[name])
+        if reason is not None:
+            return reason
+    return None
+
+
 class ScenarioNode(Node):
     """Plays a profile (parameter ``profile``) and reports the regimes; see the module doc."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(SCENARIO_NODE_NAME, **kwargs)
         self._logger = self.get_logger()  # type: ignore[no-untyped-call]
-        self.declare_parameter(
-            "profile", "default",
-            ParameterDescriptor(description="profile file, or a name in config/scenarios"),
+        self._parameter_gate = ParameterGate(
+            self, SCENARIO_SPECS, _refusal, self._accept_parameters, self._refuse_parameter
         )
-        self.declare_parameter(
-            "command_rate_hz", 10.0,
-            ParameterDescriptor(
-                description="command publishing rate [Hz of the node's clock]",
-                floating_point_range=[FloatingPointRange(from_value=0.1, to_value=1000.0)],
-                read_only=True,
-            ),
-        )
-        self.declare_parameter(
-            "simulator_pause_service", f"{SIMULATOR_NODE_NAME}/pause",
-            ParameterDescriptor(
-                description="SetBool service called with false to start the simulator; "
-                "empty: do not call",
-                read_only=True,
-            ),
-        )
-        self.declare_parameter(
-            "startup_timeout_s", 60.0,
-            ParameterDescriptor(
-                description="wall seconds to wait for the simulator", read_only=True,
-                floating_point_range=[FloatingPointRange(from_value=0.1, to_value=3600.0)],
-            ),
-        )
-        self.declare_parameter(
-            "min_command_subscribers", 1,
-            ParameterDescriptor(
-                description="start only when each command topic has this many subscribers "
-                "(the simulator, plus e.g. an advisor and a recorder)",
-                integer_range=[IntegerRange(from_value=1, to_value=100, step=1)],
-                read_only=True,
-            ),
-        )
-        self.declare_parameter(
-            "min_state_subscribers", 0,
-            ParameterDescriptor(
-                description="start only when joint_states has this many subscribers",
-                integer_range=[IntegerRange(from_value=0, to_value=100, step=1)],
-                read_only=True,
-            ),
-        )
-        self.declare_parameter(
-            "summary_json", "",
-            ParameterDescriptor(description="also write the summary to this JSON file"),
-        )
-        self.profile_path = resolve_profile(str(self.get_parameter("profile").value))
+        values: Mapping[str, Any] = self._parameter_gate.values
+        reason = _refusal(values)
+        if reason is not None:
+            raise ProfileError(reason, "parameters")
+        self._summary_json = str(values["summary_json"])
+        self.profile_path = resolve_profile(str(values["profile"]))
         self.profile = ScenarioProfile.load(self.profile_path)
-        self._pause_service = str(self.get_parameter("simulator_pause_service").value)
-        self._startup_timeout = float(self.get_parameter("startup_timeout_s").value)
-        self._min_command_subscribers = int(self.get_parameter("min_command_subscribers").value)
-        self._min_state_subscribers = int(self.get_parameter("min_state_subscribers").value)
+        self._pause_service = str(values["simulator_pause_service"])
+        self._startup_timeout = float(values["startup_timeout_s"])
+        self._min_command_subscribers = int(values["min_command_subscribers"])
+        self._min_state_subscribers = int(values["min_state_subscribers"])
 
         self._torque_pub = self.create_publisher(Float64, SURFACE_TORQUE_TOPIC, COMMAND_QOS)
         self._wob_pub = self.create_publisher(Float64, WOB_TOPIC, COMMAND_QOS)
@@ -325,12 +380,21 @@ class ScenarioNode(Node):
         self.summary = ""
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._startup_timer = self.create_timer(0.05, self._check_startup, clock=steady)
-        period = 1.0 / float(self.get_parameter("command_rate_hz").value)
+        period = 1.0 / float(values["command_rate_hz"])
         self.create_timer(period, self._tick)
         self._logger.info(
             f"profile '{self.profile.name}' ({self.profile_path}), {self.profile.duration_s:g} s"
             + (" on simulated time" if self._uses_sim_time else " on wall-clock time")
         )
+
+    # -- parameters ------------------------------------------------------------------------
+    def _accept_parameters(
+        self, values: Mapping[str, ParameterValue], changed: list[Parameter]
+    ) -> None:
+        self._summary_json = str(values["summary_json"])
+
+    def _refuse_parameter(self, reason: str) -> None:
+        self._logger.warning(f"parameter change refused: {reason}")
 
     # -- start-up --------------------------------------------------------------------------
     def _on_first_clock(self, message: ClockMsg) -> None:
@@ -408,7 +472,7 @@ class ScenarioNode(Node):
         self.exit_code = exit_code
         self.summary = format_summary(self.profile, visits, wall)
         print(self.summary, flush=True)
-        target = str(self.get_parameter("summary_json").value)
+        target = self._summary_json
         if target:
             record = {
                 "scenario": self.profile.name,
@@ -420,8 +484,7 @@ class ScenarioNode(Node):
                 "final_regime": visits[-1].regime if visits else None,
                 "exit_code": exit_code,
             }
-            Path(target).parent.mkdir(parents=True, exist_ok=True)
-            Path(target).write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
+            write_json(record, target)
 
     def interrupt(self) -> None:
         """Report what was seen so far (on SIGINT)."""
@@ -429,27 +492,22 @@ class ScenarioNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Console script ``scenario``: play the profile, print the regime summary, exit."""
+    """Console script ``scenario``: play the profile, print the regime summary, exit
+    (0 done, 1 no simulator or no regime reported, 2 bad profile or parameters, 130
+    interrupted)."""
     rclpy.init(args=args)
     try:
         node = ScenarioNode()
-    except ProfileError as error:
+    except (ProfileError, InvalidParameterValueException, InvalidParameterTypeException) as error:
         print(f"{SCENARIO_NODE_NAME}: {error}", file=sys.stderr)
         try_shutdown()
         return 2
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        while not node.finished:
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        node.interrupt()
-    except RuntimeError:
-        # SIGINT may shut the context down while the executor builds its wait set: rclpy
-        # then raises RCLError (a RuntimeError) instead of ExternalShutdownException
-        if node.context.ok():
-            raise
-        node.interrupt()
+        spin_until_shutdown(executor, node, done=lambda: node.finished)
+        if not node.finished:
+            node.interrupt()
     finally:
         node.destroy_node()  # type: ignore[no-untyped-call]
         try_shutdown()
