@@ -6,9 +6,15 @@ deadlines) and the recorder on them as separate processes, for --duration second
 Printed per case: the rate actually published, the rate recorded, messages lost
 (published, not in the bag), gaps (numbers missing below the highest recorded one, plus
 duplicates: loss in mid-stream, not at the end), the recorder's CPU
-share of one core and the bag's size.
+share of one core, its CPU per recorded message and the bag's size.
+
+Each case runs on both receive paths of the recorder (``--paths``): ``internal`` (the
+default: queues drained on a timer through rclpy's semi-internal ``take_message``) and
+``public`` (``drain_queues:=false``: one executor callback per message, public API); the
+last column is the public path's CPU per message over the internal one's (same run).
 
     ROS_DOMAIN_ID=123 .venv/bin/python bench/bench_recorder.py --duration 10
+    ROS_DOMAIN_ID=123 .venv/bin/python bench/bench_recorder.py --topics 20 --compression none
 """
 
 from __future__ import annotations
@@ -78,15 +84,23 @@ def _start_publisher(topics: int, first_topic: int, duration: float) -> subproce
     )  # fmt: skip
 
 
-def run_case(topics: int, duration: float, compression: str, work: Path) -> dict[str, Any]:
-    bag = work / f"bench_{topics}k_{compression}"
+PATHS = {"internal": [], "public": ["-p", "drain_queues:=false"]}
+"""The recorder's receive paths and the arguments that select them."""
+
+
+def run_case(
+    topics: int, duration: float, compression: str, path: str, work: Path
+) -> dict[str, Any]:
+    bag = work / f"bench_{topics}k_{compression}_{path}"
     names = ["joint_states"] if topics == 1 else [f"load_{k}/joint_states" for k in range(topics)]
     log = (work / f"{bag.name}.log").open("wb")
     shares = [
         min(TOPICS_PER_PUBLISHER, topics - first)
         for first in range(0, topics, TOPICS_PER_PUBLISHER)
     ]
-    with RecorderProcess(bag, topics=names, compression=compression, log=log):
+    with RecorderProcess(
+        bag, topics=names, compression=compression, ros_args=PATHS[path], log=log
+    ):
         publishers = [
             _start_publisher(share, TOPICS_PER_PUBLISHER * i, duration)
             for i, share in enumerate(shares)
@@ -114,6 +128,7 @@ def run_case(topics: int, duration: float, compression: str, work: Path) -> dict
         "lost": published - kept,
         "sequence_errors": sequence_errors,
         "recorder_cpu": cpu,
+        "cpu_per_message_us": 1e6 * cpu * elapsed / max(kept, 1),
         "bag_mib": sum(f.stat().st_size for f in bag.iterdir()) / 2**20,
     }
 
@@ -123,21 +138,29 @@ def main() -> int:
     parser.add_argument("--duration", type=float, default=10.0, help="seconds per case")
     parser.add_argument("--topics", type=int, nargs="+", default=[1, 5, 20])
     parser.add_argument("--compression", nargs="+", default=["none", "zstd"])
+    parser.add_argument("--paths", nargs="+", default=list(PATHS), choices=list(PATHS))
     args = parser.parse_args()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     print(f"load average before: {os.getloadavg()[0]:.2f} (2 cores shared with others)")
-    print(f"{'aggregate':>9} {'comp':>5} {'published':>12} {'recorded':>12} {'lost':>6} "
-          f"{'gaps':>7} {'rec CPU':>8} {'bag':>9}")  # fmt: skip
+    print(f"{'aggregate':>9} {'comp':>5} {'path':>8} {'published':>12} {'recorded':>12} "
+          f"{'lost':>6} {'gaps':>7} {'rec CPU':>8} {'us/msg':>7} {'bag':>9} "
+          f"{'ratio':>6}")  # fmt: skip
     with tempfile.TemporaryDirectory() as work:
         for topics in args.topics:
             for compression in args.compression:
-                row = run_case(topics, args.duration, compression, Path(work))
-                print(
-                    f"{topics:>7} k {compression:>5} {row['published_hz']:>9.0f} Hz "
-                    f"{row['recorded_hz']:>9.0f} Hz {row['lost']:>6} {row['sequence_errors']:>7} "
-                    f"{100 * row['recorder_cpu']:>7.0f}% {row['bag_mib']:>5.1f} MiB",
-                    flush=True,
-                )
+                first: float | None = None
+                for path in args.paths:
+                    row = run_case(topics, args.duration, compression, path, Path(work))
+                    per_message = row["cpu_per_message_us"]
+                    first = per_message if first is None else first
+                    print(
+                        f"{topics:>7} k {compression:>5} {path:>8} {row['published_hz']:>9.0f} Hz "
+                        f"{row['recorded_hz']:>9.0f} Hz {row['lost']:>6} "
+                        f"{row['sequence_errors']:>7} {100 * row['recorder_cpu']:>7.0f}% "
+                        f"{per_message:>7.0f} {row['bag_mib']:>5.1f} MiB "
+                        f"{per_message / first:>6.2f}",
+                        flush=True,
+                    )
     print(f"load average after: {os.getloadavg()[0]:.2f}")
     return 0
 
