@@ -438,8 +438,12 @@ class Recorder(Node):
     def close(self) -> BagSummary:
         """Stop subscribing, write everything handed over, and close the bag (with the
         dropped counts in metadata.yaml ``custom_data``)."""
-        if self.drains_queues and self.context.ok():
-            self._drain()  # what arrived since the last tick
+        if self.drains_queues:
+            try:
+                self._drain()  # what arrived since the last tick
+            except RuntimeError:  # (RCLError) rclpy refuses to take after the shutdown
+                if self.context.ok():
+                    raise
         for subscription, _ in self._recorded.values():
             self._receiver.destroy_subscription(subscription)
         custom_data = {DROPPED_KEY: str(self.dropped)}
