@@ -161,10 +161,13 @@ def test_the_scenario_node_refuses_a_bad_profile_with_exit_2(
     assert "command_rate_hz" in result.stderr and "Traceback" not in result.stderr
 
 
-def test_main_job_sets_its_publish_rate_and_lets_the_profile_and_user_override(
-    repo_root: Path,
-) -> None:
-    from drillstring_twin.nodes.main_job import JOB_PUBLISH_RATE_HZ, simulator_arguments
+def test_main_job_sets_its_rates_and_lets_the_profile_and_user_override() -> None:
+    from drillstring_twin.nodes.main_job import (
+        JOB_COMMAND_RATE_HZ,
+        JOB_PUBLISH_RATE_HZ,
+        job_processes,
+        simulator_arguments,
+    )
 
     profile = ScenarioProfile.from_mapping(_profile())
 
@@ -176,6 +179,8 @@ def test_main_job_sets_its_publish_rate_and_lets_the_profile_and_user_override(
     own = ScenarioProfile.from_mapping(_profile(simulator={"publish_rate_hz": 50.0}))
     assert rate(simulator_arguments(own, 16.7, [])) == "50.0"
     assert rate(simulator_arguments(own, 16.7, ["publish_rate_hz:=100.0"])) == "100.0"
+    processes = {p.name: p for p in job_processes(Path("p.yaml"), profile, 16.7, "", [])}
+    assert f"command_rate_hz:={JOB_COMMAND_RATE_HZ!r}" in processes["scenario"].argv
 
 
 def test_default_profile_sweeps_through_the_multistable_window(repo_root: Path) -> None:

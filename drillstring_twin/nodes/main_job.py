@@ -9,10 +9,13 @@ summary).
 The simulator starts paused with the scenario's simulator parameters and initial commands;
 the scenario resumes it, plays its profile on simulated time and prints the regimes the
 twin passed through. The real-time factor is chosen so that the profile takes about
-``--wall-time`` seconds. The job ends when every *finishing* process (the scenario) has
-exited; the other processes (the simulator, and whatever is added to :func:`job_processes`,
-e.g. an advisor or a recorder) then get SIGINT. Children's output is forwarded, each line
-prefixed with the process name. Exit status 0 when every process exited with 0.
+``--wall-time`` seconds; the simulator publishes at :data:`JOB_PUBLISH_RATE_HZ` and the
+scenario commands at :data:`JOB_COMMAND_RATE_HZ` (simulated time), which keeps the job
+well inside 2 cores (``bench/bench_main_job.py``). The job ends when every *finishing*
+process (the scenario) has exited; the other processes (the simulator, and whatever is
+added to :func:`job_processes`, e.g. an advisor or a recorder) then get SIGINT. Children's
+output is forwarded, each line prefixed with the process name. Exit status 0 when every
+process exited with 0.
 """
 
 from __future__ import annotations
@@ -42,6 +45,12 @@ the simulator's 100 Hz default would be 1.7 kHz of /clock, joint_states and bit_
 in wall time for the recorder, the advisor and the scenario, more than the 2 cores can
 serve; 20 Hz gives the same regime sequence through the Fig. 4 window (to within 0.1 s
 of the change times) and 20 samples per simulated second in the bag and its plot."""
+
+JOB_COMMAND_RATE_HZ = 5.0
+"""The scenario's command rate in the job (Hz of simulated time; its default is 10). Every
+command pair wakes the simulator, the advisor and the recorder: at 5 Hz the WOB ramps of
+the packaged profiles move 3 N per command, and the regime sequence is the same as at
+10 Hz (to within 0.1 s)."""
 
 
 @dataclass(frozen=True)
@@ -147,6 +156,7 @@ def job_processes(
                 "scenario",
                 *_parameter("use_sim_time", True),
                 *_parameter("profile", str(profile_path)),
+                *_parameter("command_rate_hz", JOB_COMMAND_RATE_HZ),
                 *_parameter("summary_json", summary_json),
                 *_parameter("min_command_subscribers", 1 + listeners),
                 *_parameter("min_state_subscribers", listeners),
