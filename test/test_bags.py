@@ -23,6 +23,8 @@ import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from mcap.reader import make_reader
+from mcap.records import Message as McapMessage
+from mcap.stream_reader import StreamReader
 from mcap_ros2.reader import read_ros2_messages
 from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
@@ -165,13 +167,32 @@ def test_info_lists_topics_counts_and_regimes(bag: Path) -> None:
     assert "transient_local" in {t.qos for t in info.topics if t.name == "/regime"}.pop()
 
 
+def _complete_chunk_messages(bag: Path) -> int:
+    """Messages in the complete chunks of the bag's (possibly open) MCAP file, counted by
+    the mcap library's stream reader."""
+    count = 0
+    for path in bag.glob("*.mcap"):
+        with path.open("rb") as stream:
+            try:
+                for record in StreamReader(stream, validate_crcs=True).records:
+                    count += isinstance(record, McapMessage)
+            except Exception:  # the open end of the file
+                pass
+    return count
+
+
 def test_chunks_are_written_out_after_chunk_interval(tmp_path: Path) -> None:
     """What a recorder killed now would leave: everything older than chunk_interval."""
     writer = BagWriter(tmp_path / "live", chunk_interval=0.1)
     handle = writer.add_topic(topic("/joint_states", "sensor_msgs/msg/JointState"))
     for seq in range(500):
         writer.write(handle, T0 + seq * MS, T0, joint_state(seq))
-    time.sleep(0.5)
+    # the writer thread flushes the chunk once it is chunk_interval old; wait for that
+    # (a hang guard, not a timing requirement), then copy what a kill would leave
+    give_up = time.monotonic() + 60.0
+    while _complete_chunk_messages(tmp_path / "live") < 500:
+        assert time.monotonic() < give_up, "the chunk was never written out"
+        time.sleep(0.05)
     killed = tmp_path / "killed"
     shutil.copytree(tmp_path / "live", killed)
     writer.close()
