@@ -12,20 +12,24 @@ damaged or unusable, or nothing could be recovered (the message says why and wha
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from .bags import BagError
-from .output import write_json
+from .cli_args import (
+    EXIT_BAD_INPUT,
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    non_negative_float,
+    positive_int,
+)
+from .output import text_stream, write_json
 
-EXIT_OK = 0
-EXIT_FAILED = 1
-EXIT_BAD_ARGUMENTS = 2
+EXIT_BAD_ARGUMENTS = EXIT_BAD_INPUT
 EXIT_REPLAY_MISMATCH = 3
-EXIT_INTERRUPTED = 130
 
 _COMMON_CODES = f"""  {EXIT_BAD_ARGUMENTS}    bad arguments
   {EXIT_INTERRUPTED}  interrupted (Ctrl-C)"""
@@ -61,22 +65,11 @@ BAG_CODES = f"""exit codes (BAG_COMMAND --help tells each command's):
   {EXIT_REPLAY_MISMATCH}    replay --tolerance exceeded"""
 
 
-def _json_ready(value: Any) -> Any:
-    """``value`` with every non-finite float as None (JSON has no NaN or infinity)."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {key: _json_ready(item) for key, item in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_ready(item) for item in value]
-    return value
-
-
 def _report(text: str, document: dict[str, Any], json_target: str | None) -> None:
     """Text to stdout, or to stderr when the JSON document goes to stdout (``--json -``)."""
-    print(text, file=sys.stderr if json_target == "-" else sys.stdout)
+    print(text, file=text_stream(json_target))
     if json_target is not None:
-        write_json(_json_ready(document), json_target)
+        write_json(document, json_target)
 
 
 def _guarded(command: str, run: Callable[[argparse.Namespace], int]) -> Callable[..., int]:
@@ -150,26 +143,6 @@ def _replay(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
-
-
-def _non_negative_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}") from None
-    if not 0.0 <= value < math.inf:  # also rejects NaN
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
-    return value
-
-
 def _add_json(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--json",
@@ -221,7 +194,7 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:  # type: ignor
         commands, "plot", "Fig. 3-style time responses with regime bands", PLOT_CODES
     )
     plot.add_argument("--png", type=Path, required=True, metavar="FILE", help="output image")
-    plot.add_argument("--pipe", type=_positive_int, default=1, help="pipe to show (default 1)")
+    plot.add_argument("--pipe", type=positive_int, default=1, help="pipe to show (default 1)")
     plot.add_argument("--namespace", help="namespace of the twin's topics, if several")
     _add_json(plot)
     plot.set_defaults(func=_guarded("plot", _plot))
@@ -245,7 +218,7 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:  # type: ignor
     _add_json(replay)
     replay.add_argument(
         "--tolerance",
-        type=_non_negative_float,
+        type=non_negative_float,
         metavar="RAD_PER_S",
         help=f"exit with {EXIT_REPLAY_MISMATCH} if the largest speed difference exceeds this",
     )
