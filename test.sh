@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# The tests: lint, type check, then pytest against the INSTALLED package.
-# Extra arguments are passed on to pytest.
+# The tests: lint, type check, then pytest against the INSTALLED package, with line
+# coverage of drillstring_twin (configuration: .coveragerc; README "Coverage").
+# Extra arguments are passed on to pytest; the coverage floor (fail_under in .coveragerc)
+# is enforced only for the whole suite, i.e. when no arguments are given.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")"
 # shellcheck source=scripts/bootstrap.sh
@@ -10,11 +12,20 @@ echo "== ruff check ."
 ruff check .
 echo "== mypy drillstring_twin"
 mypy drillstring_twin
-echo "== pytest -q test $*"
+echo "== pytest -q test $* (with coverage)"
+# One data file per process (parallel = true), absolute so that subprocesses started in
+# other directories write here too; pytest-cov combines them after the run.
+export COVERAGE_FILE="$PWD/.coverage"
+rm -f -- .coverage .coverage.*
+coverage_floor=()
+if [ "$#" -gt 0 ]; then
+    coverage_floor=(--cov-fail-under=0)  # a partial run covers only part of the package
+fi
 # .venv/bin/pytest, not `python -m pytest`: the source tree is then not on sys.path and
 # the tests import the package that bootstrap installed.
 status=0
-"$VIRTUAL_ENV/bin/pytest" -q test "$@" || status=$?
+"$VIRTUAL_ENV/bin/pytest" -q test --cov --cov-config=.coveragerc --cov-report=term-missing \
+    "${coverage_floor[@]}" "$@" || status=$?
 if [ "$status" -eq 5 ]; then
     echo "test.sh: pytest collected no tests; that is a failure" >&2
     exit 1
