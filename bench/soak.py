@@ -175,6 +175,7 @@ def soak(args: argparse.Namespace) -> dict[str, object]:
     rss_every_s = total_s / args.rss_samples
     rss: list[tuple[float, float]] = [(0.0, rss_mb())]
     labels: Counter[str] = Counter()
+    expected_labels: set[str] = set()  # the regimes of the phases completed
     mismatches: list[str] = []
     worst_cycle_residual = 0.0
     transitions = 0
@@ -199,6 +200,8 @@ def soak(args: argparse.Namespace) -> dict[str, object]:
                 if previous_label is not None and runner.regime != previous_label:
                     transitions += 1
                 previous_label = runner.regime
+            if not partial:
+                expected_labels.add(phase.expected.value)
             if not partial and runner.regime != phase.expected:
                 mismatches.append(
                     f"cycle {cycles + 1}, '{phase.name}': {runner.regime} "
@@ -233,8 +236,11 @@ def soak(args: argparse.Namespace) -> dict[str, object]:
             f"(limit {args.energy_rtol:g})"
         )
     failures.extend(f"regime {m}" for m in mismatches)
-    if len(labels) < 3 or transitions < 2:
-        failures.append(f"the regime labels did not change across the profile: {dict(labels)}")
+    if not expected_labels <= set(labels) or (len(expected_labels) > 1 and transitions == 0):
+        failures.append(
+            f"the regime labels did not follow the profile: seen {dict(labels)}, "
+            f"expected {sorted(expected_labels)}"
+        )
     return {
         "n_pipes": N_PIPES,
         "simulated_hours": elapsed_s / 3600.0,
