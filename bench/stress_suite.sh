@@ -16,6 +16,7 @@ log_dir="${STRESS_LOG_DIR:-$(mktemp -d "${TMPDIR:-/tmp}/drillstring_twin-stress.
 mkdir -p "$log_dir"
 
 burner_pids=()
+suite_pid=""
 stop_burners() {
     local pid
     for pid in "${burner_pids[@]}"; do
@@ -26,9 +27,18 @@ stop_burners() {
     done
     burner_pids=()
 }
-trap stop_burners EXIT
-trap 'stop_burners; exit 130' INT
-trap 'stop_burners; exit 143' TERM
+stop_all() {
+    # the suite runs in its own process group (setsid): end it with everything it started
+    if [ -n "$suite_pid" ]; then
+        kill -TERM -- "-$suite_pid" 2>/dev/null || kill -TERM "$suite_pid" 2>/dev/null || true
+        wait "$suite_pid" 2>/dev/null || true
+        suite_pid=""
+    fi
+    stop_burners
+}
+trap stop_all EXIT
+trap 'stop_all; exit 130' INT
+trap 'stop_all; exit 143' TERM
 
 for _ in $(seq "$burners"); do
     python3 -c 'while True: pass' &
@@ -42,8 +52,16 @@ results=()
 for run in $(seq "$runs"); do
     log="$log_dir/run$run.log"
     start=$SECONDS
-    ./test.sh >"$log" 2>&1
+    # In the background and waited for, so that Ctrl-C or SIGTERM stop the run at once.
+    if command -v setsid >/dev/null 2>&1; then
+        setsid ./test.sh >"$log" 2>&1 </dev/null &
+    else
+        ./test.sh >"$log" 2>&1 </dev/null &
+    fi
+    suite_pid=$!
+    wait "$suite_pid"
     status=$?
+    suite_pid=""
     took=$((SECONDS - start))
     summary="$(grep -E '^(=+ )?[0-9]+ (passed|failed)' "$log" | tail -1)"
     if [ "$status" -eq 0 ]; then
