@@ -88,7 +88,9 @@ _NODE = textwrap.dedent(
     executor.add_node(node)
     ready = node.create_timer(0.01, lambda: (print("ready", flush=True), ready.cancel()))
     spin_until_shutdown(executor, node)
-    print("stopped", flush=True)
+    # package code that runs only after the signal: its lines must be in the data
+    from drillstring_twin.model.regime import stick_slip_severity
+    print("stopped", stick_slip_severity([1.0, 3.0]), flush=True)
     """
 )
 
@@ -114,9 +116,10 @@ def test_a_node_stopped_by_a_signal_writes_its_data(
             child.kill()
             child.wait()
     assert child.returncode == 0, err
-    assert out.strip() == "stopped"
-    run = _lines_run_in_child(before, inspect.getfile(runtime))
-    handler = _line_of(runtime.spin_until_shutdown, "except (KeyboardInterrupt")
-    # the except clause that a signal leads to ran (SIGINT: KeyboardInterrupt or external
-    # shutdown, SIGTERM: external shutdown), so the data was written after the signal
-    assert handler + 1 in run, (sorted(run), handler)
+    assert out.split() == ["stopped", "0.5"]
+    spun = _lines_run_in_child(before, inspect.getfile(runtime))
+    assert _line_of(runtime.spin_until_shutdown, "executor.spin()") in spun
+    # spin ends by an exception or by returning once rclpy has shut the context down;
+    # either way the child went on, and what it ran after the signal was recorded
+    after = _lines_run_in_child(before, inspect.getfile(regime))
+    assert _line_of(regime.stick_slip_severity, "return spread / ") in after, sorted(after)
