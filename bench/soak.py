@@ -62,7 +62,7 @@ class Phase:
     expected: Regime
 
 
-# One cycle, about 67 simulated minutes; every phase dwells long enough to settle.
+# One cycle, 4400 simulated seconds (73 min); every phase dwells long enough to settle.
 # n = 10 boundaries (MODEL_NOTES.md, Fig. 6 at ups = 140 and Fig. 7 at eps = 180):
 # bit sticking exists for ups <= mu_sb eps (BEB); stable stick-slip for ups between
 # the fold F2 (about 128.2) and grazing-sliding GR-SL (140.8) at eps = 180.
@@ -215,7 +215,8 @@ def soak(args: argparse.Namespace) -> dict[str, object]:
         if rss_after_first_cycle is None:
             rss_after_first_cycle = rss_mb()
     wall_s = time.perf_counter() - wall_start
-    rss.append((elapsed_s, rss_mb()))
+    if rss[-1][0] < elapsed_s:
+        rss.append((elapsed_s, rss_mb()))
     total_drive, total_residual = energy_residual(system, start, runner.stepper.state)
     base = rss_after_first_cycle if rss_after_first_cycle is not None else rss[0][1]
     peak_after = max(value for t, value in rss if t >= min(cycle_s, elapsed_s))
@@ -244,7 +245,7 @@ def soak(args: argparse.Namespace) -> dict[str, object]:
     return {
         "n_pipes": N_PIPES,
         "simulated_hours": elapsed_s / 3600.0,
-        "cycles": cycles,
+        "cycles": elapsed_s / cycle_s,
         "samples": runner.samples,
         "events": runner.events,
         "wall_s": wall_s,
@@ -269,7 +270,8 @@ def report(summary: dict[str, object]) -> str:
     assert isinstance(rss, list)
     lines = [
         f"soak: n = {summary['n_pipes']}, {summary['simulated_hours']:.2f} simulated h "
-        f"({summary['cycles']} cycles, {summary['samples']} samples, {summary['events']} events) "
+        f"({summary['cycles']:.2f} cycles, {summary['samples']} samples, "
+        f"{summary['events']} events) "
         f"in {summary['wall_s']:.1f} s wall ({summary['simulated_s_per_wall_s']:.0f}x real time)",
         f"  NaN/inf samples: {summary['non_finite_samples']}",
         "  RSS MB over the run (h, MB): " + ", ".join(f"{t:g}:{v:.1f}" for t, v in rss),
