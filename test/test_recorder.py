@@ -455,11 +455,12 @@ def test_replay_of_a_recorded_simulator_run_reproduces_it(
             while (
                 wob.get_subscription_count() < 2
                 or torque.get_subscription_count() < 2
-                or node.count_subscribers("/joint_states") < 1
+                or node.count_subscribers("/joint_states") < 2  # the recorder and this node
                 or node.count_subscribers("/bit_torque") < 1
             ):
                 assert time.monotonic() < deadline, "simulator or recorder not subscribed"
-                time.sleep(0.05)
+                executor.spin_once(timeout_sec=0.05)  # (drains the states that arrive)
+            states.clear()  # count only what the recorder can have recorded too
             # commands between counted states (not wall-clock sleeps), so that the run
             # has the same shape however busy the machine is
             for publisher, value in commands:
