@@ -38,6 +38,7 @@ _data_files = [
     (SHARE, ["package.xml"]),
     (os.path.join(SHARE, "config"), _files("config/*.yaml")),
     (os.path.join(SHARE, "config", "scenarios"), _files("config/scenarios/*.yaml")),
+    (os.path.join(SHARE, "config", "rigs"), _files("config/rigs/*.yaml")),
     (os.path.join(SHARE, "config", "boundaries"), _files("config/boundaries/*")),
 ]
 

@@ -1,5 +1,5 @@
-"""The model layer: parameters, chain, state layout, hybrid stick/slip system, steppers,
-equilibria, regime.
+"""The model layer: parameters, rigs, chain, state layout, hybrid stick/slip system, steppers,
+equilibria, regime, natural frequencies.
 
 Pure numpy/scipy (numba optional); nothing here imports ROS.
 """
@@ -21,9 +21,12 @@ from .equilibria import (
 )
 from .hybrid import DrillString, EventKind, HybridState, Mode, OperatingPoint
 from .layout import StateLayout, state_layout
+from .modes import characteristic_impedance, first_natural_frequency, natural_frequencies
 from .parameters import ModelParameters, ParameterError, SIScale
 from .pipes import change_pipe_count
 from .regime import Regime, RegimeReport, RegimeThresholds, classify, stick_slip_severity
+from .rig import Rig
+from .rig_file import RigFileError, load_rig, override_rig
 from .stepper import (
     DEFAULT_STEP,
     BatchResult,
@@ -54,6 +57,8 @@ __all__ = [
     "Regime",
     "RegimeReport",
     "RegimeThresholds",
+    "Rig",
+    "RigFileError",
     "SIScale",
     "SpecialPoint",
     "StateLayout",
@@ -62,13 +67,18 @@ __all__ = [
     "ZenoError",
     "advance_batch",
     "change_pipe_count",
+    "characteristic_impedance",
     "classify",
     "disk_names",
     "drill_string",
     "equilibria",
     "equilibrium_branch",
+    "first_natural_frequency",
     "hopf_friction_slope",
     "initial_state",
+    "load_rig",
+    "natural_frequencies",
+    "override_rig",
     "rotating_state",
     "rotation_speeds",
     "simulate",
