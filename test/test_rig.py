@@ -132,7 +132,8 @@ def test_f1_of_land_3000m_converges_to_the_two_section_string(land: Rig) -> None
     assert first_natural_frequency(fine.model_parameters(), fine.si_scale()) == pytest.approx(
         exact, rel=3e-3
     )
-    free = first_natural_frequency(land.model_parameters(), land.si_scale(), top="free")
+    assert land.first_natural_frequency() == f1
+    free = land.first_natural_frequency(top="free")
     assert f1 < free < 1.1 * f1  # the top drive is ten times the pipe's inertia
 
 
@@ -145,6 +146,7 @@ def test_impedance_is_the_continuous_one_whatever_the_elements(land: Rig) -> Non
         zeta = characteristic_impedance(rig.model_parameters(), rig.si_scale())
         assert zeta == pytest.approx(continuous, rel=1e-12)
         assert zeta == pytest.approx(math.sqrt(rig.element_inertia * rig.element_stiffness))
+        assert rig.pipe_impedance == zeta
 
 
 def test_land_3000m_derived_values(land: Rig) -> None:
@@ -366,3 +368,19 @@ def test_bad_override_values_are_refused(land: Rig) -> None:
 def test_top_end_must_be_fixed_or_free() -> None:
     with pytest.raises(ValueError, match="fixed"):
         natural_frequencies(ModelParameters(), SIScale(), top="pinned")  # type: ignore[arg-type]
+
+
+def test_f1_of_the_paper_rig_from_hand_written_si_matrices(rigs: Path) -> None:
+    """Top fixed: pipe, collar and bit disks, SI inertias and stiffnesses of paper.yaml."""
+    rig = load_rig(rigs / "paper.yaml")
+    parts = rig.parts
+    k_p, k_r, k_b = (p.stiffness_nm_per_rad for p in (parts.drill_pipe, parts.collar, parts.bit))
+    stiffness = np.array([[k_p + k_r, -k_r, 0.0], [-k_r, k_r + k_b, -k_b], [0.0, -k_b, k_b]])
+    inertia = np.diag([p.inertia_kg_m2 for p in (parts.drill_pipe, parts.collar, parts.bit)])
+    omega = np.sqrt(np.sort(np.linalg.eigvals(np.linalg.solve(inertia, stiffness)).real))
+    expected = omega / (2 * math.pi)
+    assert natural_frequencies(rig.model_parameters(), rig.si_scale()) == pytest.approx(
+        expected, rel=1e-10
+    )
+    assert rig.first_natural_frequency() == pytest.approx(0.06334, abs=1e-5)
+    assert rig.pipe_impedance == pytest.approx(math.sqrt(698.063 * 2864.4), rel=1e-12)

@@ -36,6 +36,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
+from .modes import TopEnd, characteristic_impedance, first_natural_frequency
 from .parameters import ModelParameters, ParameterError, SIScale, check_non_negative, check_positive
 
 TABLE_1 = ModelParameters()
@@ -285,3 +286,12 @@ class Rig:
             mu_sb=self.friction.static,
             friction_decay=self.friction.decay_s_per_rad * c_p / j0,
         )
+
+    def first_natural_frequency(self, top: TopEnd = "fixed") -> float:
+        """``f1`` (Hz) of the rig's chain, top fixed (stiff speed loop) or free."""
+        return first_natural_frequency(self.model_parameters(), self.si_scale(), top)
+
+    @property
+    def pipe_impedance(self) -> float:
+        """``zeta = sqrt(k J)`` of a pipe element (N m s/rad), the same for every ``n``."""
+        return characteristic_impedance(self.model_parameters(), self.si_scale())

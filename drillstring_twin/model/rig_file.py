@@ -81,9 +81,10 @@ def _section(data: Mapping[Any, Any], name: str, kind: type[Any]) -> Any:
         raise RigFileError(f"unknown keys {', '.join(unknown)} (known: {', '.join(names)})", name)
     try:
         return kind(**{str(key): value for key, value in raw.items()})
-    except TypeError:
+    except TypeError as error:  # a required key is missing
         missing = [n for n in names if n not in raw]
-        raise RigFileError(f"missing keys {', '.join(missing)}", name) from None
+        reason = f"missing keys {', '.join(missing)}" if missing else str(error)
+        raise RigFileError(reason, name) from None
     except (ParameterError, OverflowError) as error:
         raise RigFileError(str(error), name) from None
 
@@ -127,7 +128,7 @@ def rig_from_mapping(data: Any, default_name: str = "rig") -> Rig:
     except (ParameterError, OverflowError) as error:
         if isinstance(error, RigFileError):
             raise
-        field = str(error).split(" ", 1)[0]
+        field = str(error).split(" ", 1)[0]  # Rig's messages start with the field at fault
         raise RigFileError(str(error), field if field in SCALARS else None) from None
 
 
