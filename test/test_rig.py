@@ -247,9 +247,14 @@ def _land_mapping(rigs: Path) -> dict[str, Any]:
 @pytest.mark.parametrize(
     ("edit", "field", "reason"),
     [
-        (lambda d: d["drill_pipe"].update(inner_diameter_m=0.2), "drill_pipe", "inner_diameter_m"),
-        (lambda d: d["bha"].update(length_m=".nan"), "bha", "length_m"),
-        (lambda d: d["steel"].update(shear_modulus_pa="79.3e9"), "steel", "shear_modulus_pa"),
+        (
+            lambda d: d["drill_pipe"].update(inner_diameter_m=0.2),
+            "drill_pipe.inner_diameter_m",
+            "must be below outer_diameter_m",
+        ),
+        (lambda d: d["bha"].update(length_m=".nan"), "bha.length_m", "real number"),
+        (lambda d: d["bha"].update(outer_diameter_m=math.nan), "bha.outer_diameter_m", "finite"),
+        (lambda d: d["steel"].update(shear_modulus_pa="79.3e9"), "steel.shear_modulus_pa", "real"),
         (lambda d: d["friction"].pop("static"), "friction", "missing keys static"),
         (lambda d: d["damping"].update(extra=1), "damping", "unknown keys extra"),
         (lambda d: d.update(pipe_elements=-3), "pipe_elements", ">= 1"),

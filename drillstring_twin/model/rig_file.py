@@ -86,7 +86,8 @@ def _section(data: Mapping[Any, Any], name: str, kind: type[Any]) -> Any:
         reason = f"missing keys {', '.join(missing)}" if missing else str(error)
         raise RigFileError(reason, name) from None
     except (ParameterError, OverflowError) as error:
-        raise RigFileError(str(error), name) from None
+        leaf = str(error).split(" ", 1)[0]  # the parts' messages start with the field at fault
+        raise RigFileError(str(error), f"{name}.{leaf}" if leaf in names else name) from None
 
 
 def rig_from_mapping(data: Any, default_name: str = "rig") -> Rig:
