@@ -512,12 +512,13 @@ def main(args: list[str] | None = None) -> int:
             logger.error(str(error))
             status = 1
         report = recorder.closing_report(summary) if summary is not None else ""
-        # Destroyed first: after SIGINT/SIGTERM the context is shut down, and a log line
-        # from a live node would try /rosout ("publisher's context is invalid").
         executor.shutdown(timeout_sec=1.0)
         recorder.destroy_node()
         if report:
-            logger.info(report)
+            # Not through rcl logging: after SIGINT/SIGTERM the context is shut down, and
+            # while the node's destruction is still pending (a busy executor) rcl's /rosout
+            # handler would fail ("publisher's context is invalid").
+            print(f"[INFO] [{RECORDER_NODE_NAME}]: {report}", file=sys.stderr, flush=True)
         return status
     finally:
         try_shutdown()
