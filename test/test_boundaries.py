@@ -529,7 +529,10 @@ def test_no_damage_lets_an_internal_exception_escape(tmp_path: Path) -> None:
                 assert str(path) in str(error)
                 rejected += 1
     assert rejected > 100
-    for cut in range(0, len(text), max(1, len(text) // 97)):
+    # every proper prefix of the JSON text (without the trailing newline, whose removal
+    # leaves a valid file: the file's length varies with its provenance times)
+    content = text.rstrip()
+    for cut in range(0, len(content), max(1, len(content) // 97)):
         path.write_text(text[:cut])
         with pytest.raises(bf.BoundaryFileError):
             bf.read_boundaries(path)
