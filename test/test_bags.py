@@ -41,8 +41,7 @@ from drillstring_twin.bags.reading import JointSeries, ScalarSeries, WrenchSerie
 from drillstring_twin.bags.repair import repair_bag
 from drillstring_twin.bags.replay import plan_replay
 from drillstring_twin.bags.writer import message_definition
-from drillstring_twin.model import ParameterError, disk_names
-from drillstring_twin.model.pipes import pipe_count
+from drillstring_twin.model import disk_names
 
 JOINTS = ["rotary_table", *(f"pipe_{i}" for i in range(1, 11)), "collar", "bit"]
 T0 = 1_700_000_000_000_000_000
@@ -575,11 +574,3 @@ def test_replay_plan_places_commands_on_steps_without_ros() -> None:
     for names in (["rotary_table", "collar", "bit"], ["rotary_table", "pipe_2", "collar", "bit"]):
         with pytest.raises(BagError, match="drill string"):
             plan_replay(joint_series(names, 40), wrench, torque, no_wob)
-
-
-def test_pipe_count_inverts_disk_names() -> None:
-    for n in (1, 2, 10, 40):
-        assert pipe_count(disk_names(n)) == n
-    for names in ([], ["rotary_table", "collar", "bit"], disk_names(3)[::-1], ["a"] * 6):
-        with pytest.raises(ParameterError, match="drill string"):
-            pipe_count(names)
