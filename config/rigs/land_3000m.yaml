@@ -22,6 +22,8 @@
 # - friction: the paper's law (Liu et al. 2019, Table 1: mu_sb = 0.8, mu_cb = 0.45) with its
 #   decay rate in SI, a = 0.14 per unit of nondimensional speed = 0.86 per rad/s at the
 #   paper's speed unit of 0.1628 rad/s (see MODEL_NOTES on a = 0.14).
+# - top drive limits: a motor torque of 60 kN m (the open peers' limit; MODEL_NOTES) and a
+#   setpoint ramp of 2 rad/s^2 (about 19 rpm/s; our choice, the package default).
 name: land_3000m
 description: 3000 m land string, 5" drill pipe, 6 1/2" collars, 8 1/2" bit, I_TD 2900 kg m^2
 top_drive_inertia_kg_m2: 2900.0
@@ -44,3 +46,6 @@ friction:
   static: 0.8
   kinetic: 0.45
   decay_s_per_rad: 0.86
+top_drive:
+  max_torque_nm: 60000.0
+  speed_ramp_rad_s2: 2.0

@@ -1,5 +1,5 @@
-"""The model layer: parameters, rigs, chain, state layout, hybrid stick/slip system, steppers,
-equilibria, regime, natural frequencies.
+"""The model layer: parameters, rigs, chain, state layout, hybrid stick/slip system, top drive
+and its controllers, steppers, equilibria, regime, natural frequencies.
 
 Pure numpy/scipy (numba optional); nothing here imports ROS.
 """
@@ -12,6 +12,7 @@ from .equilibria import (
     SpecialPoint,
     equilibria,
     equilibrium_branch,
+    held_rotation,
     hopf_friction_slope,
     initial_state,
     rotating_state,
@@ -19,7 +20,7 @@ from .equilibria import (
     stable_rotation,
     sticking_state,
 )
-from .hybrid import DrillString, EventKind, HybridState, Mode, OperatingPoint
+from .hybrid import Commands, DrillString, EventKind, HybridState, Mode, OperatingPoint, SpeedPoint
 from .layout import StateLayout, state_layout
 from .modes import characteristic_impedance, first_natural_frequency, natural_frequencies
 from .parameters import ModelParameters, ParameterError, SIScale
@@ -38,13 +39,31 @@ from .stepper import (
     drill_string,
     simulate,
 )
+from .top_drive import (
+    CONTROLLERS,
+    DRIVE_MODES,
+    ControllerGains,
+    ControllerName,
+    DriveMode,
+    SpeedLoop,
+    TopDrive,
+    controller_gains,
+    design_top_drive,
+    reflection_coefficient,
+)
 
 __all__ = [
+    "CONTROLLERS",
     "DEFAULT_STEP",
+    "DRIVE_MODES",
     "INITIAL_STATES",
     "BatchResult",
     "Chain",
+    "Commands",
+    "ControllerGains",
+    "ControllerName",
     "DrillString",
+    "DriveMode",
     "Equilibrium",
     "EquilibriumBranch",
     "Event",
@@ -61,24 +80,31 @@ __all__ = [
     "RigFileError",
     "SIScale",
     "SpecialPoint",
+    "SpeedLoop",
+    "SpeedPoint",
     "StateLayout",
     "Stepper",
+    "TopDrive",
     "Trajectory",
     "ZenoError",
     "advance_batch",
     "change_pipe_count",
     "characteristic_impedance",
     "classify",
+    "controller_gains",
+    "design_top_drive",
     "disk_names",
     "drill_string",
     "equilibria",
     "equilibrium_branch",
     "first_natural_frequency",
+    "held_rotation",
     "hopf_friction_slope",
     "initial_state",
     "load_rig",
     "natural_frequencies",
     "override_rig",
+    "reflection_coefficient",
     "rotating_state",
     "rotation_speeds",
     "simulate",

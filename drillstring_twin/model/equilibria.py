@@ -9,6 +9,10 @@ point only through ``q = -dT_b/dw``, so the fold F1 is ``q = zeta_rt + zeta_rb``
 point ``q = q_H(n)``. Along a sweep of ``eps`` or ``ups`` the rotating branch is a graph over
 ``w``, which this module samples to detect H, F1 and the boundary-equilibrium point BEB
 (``w -> 0``, where the branch meets the sticking one), then refines by root finding.
+
+A speed loop with integral action holds the top drive at its setpoint, so its constant
+rotation (:func:`held_rotation`) has every disk at the setpoint: each link carries the bit's
+friction plus the ground damping below it, and the motor supplies that plus the top's own.
 """
 
 from __future__ import annotations
@@ -22,7 +26,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import brentq
 
-from .hybrid import DrillString, HybridState, Mode, OperatingPoint
+from .hybrid import Commands, DrillString, HybridState, Mode, OperatingPoint, SpeedPoint
+from .kernel import friction_magnitude
 from .parameters import ModelParameters, ParameterError
 
 FloatArray = NDArray[np.float64]
@@ -134,17 +139,20 @@ InitialStateName = Literal["rest", "rotating", "sticking"]
 INITIAL_STATES: tuple[InitialStateName, ...] = ("rest", "rotating", "sticking")
 
 
-def initial_state(
-    system: DrillString, point: OperatingPoint, name: InitialStateName
-) -> HybridState:
+def initial_state(system: DrillString, point: Commands, name: InitialStateName) -> HybridState:
     """A named initial state: ``rest`` (no twist, no motion, bit stuck), ``rotating`` (the
     stable constant-rotation equilibrium ``x_c``) or ``sticking`` (the equilibrium ``x_bs``).
+    A speed-driven string starts ``rest`` with its setpoint at 0 (it ramps up from there),
+    and ``rotating`` in :func:`held_rotation`.
 
     Raises ParameterError when the named equilibrium does not exist at ``point``.
     """
+    system.check_commands(point)
     if name == "rest":
         n = system.n_disks
         return HybridState(system.make_state(np.zeros(n - 1), np.zeros(n)), Mode.STICK)
+    if isinstance(point, SpeedPoint):
+        return _initial_speed_state(system, point, name)
     if name == "rotating":
         rotation = stable_rotation(system, point)
         if rotation is None:
@@ -160,6 +168,62 @@ def initial_state(
             )
         return sticking_state(system, point.ups)
     raise ParameterError(f"initial state must be one of {INITIAL_STATES}, got {name!r}")
+
+
+def _initial_speed_state(system: DrillString, point: SpeedPoint, name: str) -> HybridState:
+    if name == "rotating":
+        rotation = held_rotation(system, point)
+        if not rotation.stable:
+            raise ParameterError(
+                f"the constant rotation at the setpoint {point.setpoint} (eps = {point.eps}) "
+                "is unstable under this speed loop"
+            )
+        return rotation.state.copy()
+    if name == "sticking":
+        raise ParameterError(
+            "a speed-driven string has no sticking equilibrium at a setpoint above 0 (the top "
+            "drive winds the string up until the bit breaks away): start from rest"
+        )
+    raise ParameterError(f"initial state must be one of {INITIAL_STATES}, got {name!r}")
+
+
+def held_rotation(system: DrillString, point: SpeedPoint) -> Equilibrium:
+    """The constant rotation a speed loop holds at ``point``: every disk at the setpoint.
+
+    The loop's integral holds the motor torque ``tau_m = Ki int e`` (so ``e = 0``), the
+    band-passed torque is 0 and the high-pass's state is the top link's torque.
+    ParameterError when the motor cannot supply the torque within its limits, or the
+    loop has no integral action (``Ki = 0``: the top drive then turns below its setpoint).
+    """
+    loop = system.loop
+    if loop is None or not isinstance(point, SpeedPoint):
+        raise ParameterError("held_rotation needs a speed-driven string and a SpeedPoint")
+    speed = point.setpoint
+    if speed <= 0.0:
+        raise ParameterError("a held rotation needs a setpoint above 0")
+    if loop.ki == 0.0:
+        raise ParameterError("without integral action (Ki = 0) the loop holds no setpoint")
+    p = system.params
+    friction = friction_magnitude(speed, point.eps, p.mu_cb, p.mu_sb, p.friction_decay)
+    ground = system.chain.ground_damping
+    below = np.cumsum(ground[::-1])[::-1]  # ground damping of each disk and those below it
+    transmitted = friction + speed * below[1:]  # each link carries what is below it
+    motor = float(transmitted[0] + ground[0] * speed)
+    if motor > loop.max_torque:
+        raise ParameterError(
+            f"holding the setpoint {speed} needs the motor torque {motor:.6g}, above its "
+            f"limit {loop.max_torque:.6g}"
+        )
+    loop_states = np.array([motor / loop.ki, transmitted[0], 0.0])
+    y = system.make_state(
+        transmitted / system.chain.link_stiffness,
+        np.full(system.n_disks, speed),
+        loop_states=loop_states,
+        setpoint=speed,
+    )
+    q = system.friction_slope(speed, point.eps)
+    eigenvalues = np.linalg.eigvals(system.slip_matrix(q)).astype(np.complex128)
+    return Equilibrium("rotation", speed, HybridState(y, Mode.SLIP_FORWARD), eigenvalues)
 
 
 def sticking_exists(system: DrillString, point: OperatingPoint) -> bool:
@@ -267,8 +331,10 @@ def equilibrium_branch(
         raise ParameterError(f"the fixed parameter must be > 0, got {fixed}")
     p = system.params
     total_damping = p.zeta_rt + p.zeta_rb
-    w_end = fixed / total_damping if param == "eps" else max(
-        1.0, (high - p.mu_cb * fixed) / total_damping
+    w_end = (
+        fixed / total_damping
+        if param == "eps"
+        else max(1.0, (high - p.mu_cb * fixed) / total_damping)
     )
     # the rotating branch as a graph over w (denser near w = 0, where the fold and BEB lie)
     ws = w_end * np.linspace(0.0, 1.0, n_samples) ** 2
@@ -285,7 +351,9 @@ def equilibrium_branch(
         for i in np.nonzero(np.sign(test[:-1]) * np.sign(test[1:]) < 0)[0]:
             w_star = brentq(
                 lambda w, q=q_star: _branch_slope(system, param, fixed, w) - q,
-                ws[i], ws[i + 1], xtol=REFINE_XTOL,
+                ws[i],
+                ws[i + 1],
+                xtol=REFINE_XTOL,
             )
             q_star_found = _branch_slope(system, param, fixed, w_star)
             if label == "H" and abs(hopf_test(system, q_star_found)) > 1e-7:

@@ -1,9 +1,11 @@
 """The hybrid drill-string system of eq. (3)-(8): modes, states, linearisations.
 
-:class:`DrillString` binds the model parameters to the compiled kernel of
+:class:`DrillString` binds the model parameters (and, for a speed-driven string, the top
+drive's speed loop of :mod:`.top_drive`) to the compiled kernel of
 :mod:`drillstring_twin.model.kernel` (as one :class:`~.kernel.KernelSystem`) and to the
 state layout of :mod:`drillstring_twin.model.layout`, and offers the quantities a user asks
-of a state: absolute angles, the torque on bit, stored energy and the work integrals.
+of a state: absolute angles, the torque on bit, the motor torque, stored energy and the
+work integrals.
 """
 
 from __future__ import annotations
@@ -17,7 +19,8 @@ from numpy.typing import NDArray
 from . import kernel
 from .chain import Chain
 from .layout import StateLayout, state_layout
-from .parameters import ModelParameters, check_finite, check_non_negative
+from .parameters import ModelParameters, ParameterError, check_finite, check_non_negative
+from .top_drive import DriveMode, SpeedLoop
 
 FloatArray = NDArray[np.float64]
 
@@ -67,25 +70,101 @@ class OperatingPoint:
 
 
 @dataclass(frozen=True)
+class SpeedPoint:
+    """Commands of a speed-driven string, nondimensional: the top drive's speed setpoint
+    ``setpoint`` (>= 0: the motor turns forwards only) and weight on bit ``eps``."""
+
+    setpoint: float
+    eps: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "setpoint", check_non_negative("setpoint", self.setpoint))
+        object.__setattr__(self, "eps", check_non_negative("eps", self.eps))
+
+
+Commands = OperatingPoint | SpeedPoint
+"""The commands of either drive: torque and WOB, or speed setpoint and WOB."""
+
+
+@dataclass(frozen=True)
 class DrillString:
-    """The lumped model of ``n`` pipes plus rotary table, collar and bit."""
+    """The lumped model of ``n`` pipes plus rotary table (or top drive), collar and bit,
+    driven by a torque command or, with ``loop``, by a top drive's speed loop."""
 
     params: ModelParameters
+    loop: SpeedLoop | None = None
     chain: Chain = field(init=False)
     layout: StateLayout = field(init=False, repr=False)  # where each part of a state lives
     kernel: kernel.KernelSystem = field(init=False, repr=False)  # what the kernels take
 
     def __post_init__(self) -> None:
+        if self.loop is not None and not isinstance(self.loop, SpeedLoop):
+            raise ParameterError(f"loop must be a SpeedLoop or None, got {self.loop!r}")
         chain = Chain.from_parameters(self.params)
-        layout = state_layout(chain.n_disks)
+        layout = state_layout(chain.n_disks, self.loop is not None)
         p = self.params
+        loop = self.loop
+        gains = (
+            (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            if loop is None
+            else (
+                loop.kp,
+                loop.ki,
+                loop.impedance_gain,
+                1.0 / loop.high_pass_time,
+                1.0 / loop.low_pass_time,
+                loop.max_torque,
+            )
+        )
         compiled = kernel.KernelSystem(
-            1.0 / chain.inertia, chain.link_damping, chain.link_stiffness, chain.ground_damping,
-            float(p.mu_cb), float(p.mu_sb), float(p.friction_decay),
+            1.0 / chain.inertia,
+            chain.link_damping,
+            chain.link_stiffness,
+            chain.ground_damping,
+            float(p.mu_cb),
+            float(p.mu_sb),
+            float(p.friction_decay),
+            loop is not None,
+            *(float(g) for g in gains),
         )
         object.__setattr__(self, "chain", chain)
         object.__setattr__(self, "layout", layout)
         object.__setattr__(self, "kernel", compiled)
+
+    @property
+    def drive_mode(self) -> DriveMode:
+        """``"speed"`` with a speed loop, else ``"torque"``."""
+        return "torque" if self.loop is None else "speed"
+
+    def with_loop(self, loop: SpeedLoop | None) -> DrillString:
+        """The same string with another speed loop (or none)."""
+        return DrillString(self.params, loop)
+
+    def switch_loop(self, y: FloatArray, loop: SpeedLoop) -> tuple[DrillString, FloatArray]:
+        """The string under another speed loop, and the state ``y`` with the loop's integral
+        set so that the motor torque goes on unchanged (bumpless transfer).
+
+        The new demand equals the old motor torque (clipped to the new limit); without
+        integral action (``Ki = 0``) the integral is kept and the torque may jump.
+        """
+        self._require_loop("switching the speed loop")
+        new = self.with_loop(loop)
+        y = y.copy()
+        torque = min(self.motor_torque(y), loop.max_torque)
+        if loop.ki > 0.0:
+            error, _, _ = kernel.motor_torque(y, new.kernel)
+            integral = self.layout.loop
+            y[integral] = (torque - loop.kp * error) / loop.ki
+        return new, y
+
+    def check_commands(self, commands: Commands) -> None:
+        """ParameterError unless ``commands`` are of this string's drive (torque or speed)."""
+        wanted = OperatingPoint if self.loop is None else SpeedPoint
+        if not isinstance(commands, wanted):
+            raise ParameterError(
+                f"a {self.drive_mode}-driven string takes {wanted.__name__} commands, "
+                f"got {type(commands).__name__}"
+            )
 
     # -- state layout ----------------------------------------------------------------
     @property
@@ -126,9 +205,15 @@ class DrillString:
         return y[..., self.layout.reduced_slice]
 
     def make_state(
-        self, twists: FloatArray, speeds: FloatArray, bit_angle: float = 0.0
+        self,
+        twists: FloatArray,
+        speeds: FloatArray,
+        bit_angle: float = 0.0,
+        loop_states: FloatArray | None = None,
+        setpoint: float = 0.0,
     ) -> FloatArray:
-        """Kernel state vector from twists and speeds, with zero work integrals."""
+        """Kernel state vector from twists and speeds, with zero work integrals; a speed-driven
+        string also takes its loop states (default zeros) and its ramped setpoint."""
         n = self.n_disks
         twists = np.asarray(twists, dtype=np.float64)
         speeds = np.asarray(speeds, dtype=np.float64)
@@ -141,6 +226,14 @@ class DrillString:
         y[layout.twist_slice] = twists
         y[layout.speed_slice] = speeds
         y[layout.bit_angle] = bit_angle
+        if layout.has_speed_loop:
+            if loop_states is not None:
+                y[layout.loop_slice] = loop_states
+            y[layout.setpoint] = check_non_negative("setpoint", setpoint)
+        elif loop_states is not None:
+            raise ValueError("a torque-driven string has no speed-loop states")
+        if not np.all(np.isfinite(y)):
+            raise ValueError("the speed-loop states must be finite")
         return y
 
     def check_state(self, y: FloatArray, mode: Mode) -> None:
@@ -155,9 +248,13 @@ class DrillString:
             raise ValueError(f"a stuck bit has zero speed, got bit speed {speed}")
         if mode != Mode.STICK and int(mode) * speed < 0.0:
             raise ValueError(f"the bit turns against its slip mode {mode.name}: speed {speed}")
+        if self.layout.has_speed_loop and y[self.layout.setpoint] < 0.0:
+            raise ValueError(f"the speed setpoint must be >= 0, got {y[self.layout.setpoint]}")
 
     def to_paper_state(self, y: FloatArray) -> FloatArray:
         """The state ``x = [w_0, d_0, w_1, d_1, ..., w_r, d_r, w_b]`` of Section 4.1."""
+        if self.layout.has_speed_loop:
+            raise ValueError("the paper's state is that of the torque-driven string")
         x = np.empty(self.layout.reduced_size)
         x[0::2] = self.speeds(y)
         x[1::2] = self.twists(y)
@@ -204,30 +301,103 @@ class DrillString:
         """Overwrite the (drive, viscous, friction) work integrals of ``y`` in place."""
         y[self.layout.work_slice] = work
 
-    def vector_field(self, y: FloatArray, mode: Mode, point: OperatingPoint) -> FloatArray:
-        """``dy/dtau`` of eq. (5) in slip or eq. (7) in stick."""
+    def motor_torque(self, y: FloatArray) -> float:
+        """The top drive's motor torque (speed loop only): the demand clipped to its limits."""
+        self._require_loop("the motor torque")
+        return float(kernel.motor_torque(y, self.kernel)[2])
+
+    def motor_saturated(self, y: FloatArray) -> bool:
+        """Whether the motor torque is at a limit (0 or the maximum) rather than the demand."""
+        self._require_loop("the motor saturation")
+        _, demand, motor = kernel.motor_torque(y, self.kernel)
+        return bool(demand != motor)
+
+    def setpoint(self, y: FloatArray) -> float:
+        """The ramped speed setpoint in force (speed loop only)."""
+        self._require_loop("the speed setpoint")
+        return float(y[self.layout.setpoint])
+
+    def drive_torque(self, y: FloatArray, commands: Commands) -> float:
+        """The torque driving the top disk: ``ups``, or the motor torque of the speed loop."""
+        self.check_commands(commands)
+        if isinstance(commands, OperatingPoint):
+            return commands.ups
+        return self.motor_torque(y)
+
+    def _require_loop(self, what: str) -> None:
+        if self.loop is None:
+            raise ParameterError(f"{what} exists only for a speed-driven string")
+
+    def vector_field(
+        self, y: FloatArray, mode: Mode, commands: Commands, ramp: float = 0.0
+    ) -> FloatArray:
+        """``dy/dtau`` of eq. (5) in slip or eq. (7) in stick; a speed-driven string takes its
+        setpoint from the state, which changes at the rate ``ramp``."""
+        self.check_commands(commands)
+        drive = commands.ups if isinstance(commands, OperatingPoint) else ramp
         out = np.empty_like(y)
-        kernel.vector_field(y, int(mode), point.ups, point.eps, self.kernel, out)
+        kernel.vector_field(y, int(mode), drive, commands.eps, self.kernel, out)
         return out
 
     # -- linearisations ----------------------------------------------------------------
-    def slip_matrix(self, friction_slope: float) -> FloatArray:
-        """Jacobian of the slip flow in the reduced state (twists, speeds).
+    def slip_matrix(self, friction_slope: float, motor_saturated: bool = False) -> FloatArray:
+        """Jacobian of the slip flow in the reduced state (twists, speeds, loop states).
 
         ``friction_slope = -dT_b/dw_b`` at the linearisation point (the ``q`` of the notes):
-        it enters as negative damping on the bit. The matrix depends on nothing else.
+        it enters as negative damping on the bit. The torque-driven matrix depends on nothing
+        else; a speed loop adds its rows, with the motor torque either following the demand
+        or (``motor_saturated``) fixed at a limit.
         """
         c = self.chain
-        twists, speeds = self.layout.twist_slice, self.layout.speed_slice
+        layout = self.layout
+        twists, speeds = layout.twist_slice, layout.speed_slice
         d = c.difference_matrix()
         inv_j = np.diag(self.kernel.inv_inertia)
         damping = c.damping_matrix().copy()
         damping[-1, -1] -= friction_slope  # the bit's own damping
-        a = np.zeros((self.layout.reduced_size, self.layout.reduced_size))
+        a = np.zeros((layout.reduced_size, layout.reduced_size))
         a[twists, speeds] = d
         a[speeds, twists] = -inv_j @ d.T @ np.diag(c.link_stiffness)
         a[speeds, speeds] = -inv_j @ damping
+        if self.loop is not None:
+            self._add_loop_rows(a, motor_saturated)
         return a
+
+    def _add_loop_rows(self, a: FloatArray, motor_saturated: bool) -> None:
+        """The speed loop's part of the slip Jacobian (see :func:`.kernel.motor_torque`)."""
+        loop, layout = self.kernel, self.layout
+        table = layout.speeds
+        integral, slow, band = layout.loop, layout.loop + 1, layout.loop + 2
+        pipe = np.zeros(layout.reduced_size)  # gradient of the top link's torque
+        pipe[0] = self.chain.link_stiffness[0]
+        pipe[table] = self.chain.link_damping[0]
+        pipe[table + 1] = -self.chain.link_damping[0]
+        error = np.zeros(layout.reduced_size)  # gradient of the speed error
+        error[table] = -1.0
+        error[band] = -loop.impedance_gain
+        demand = loop.kp * error
+        demand[integral] += loop.ki
+        if motor_saturated:
+            a[integral] = error - demand / loop.kp  # back-calculation: e + (tau_m - demand)/Kp
+        else:
+            a[table] += demand * loop.inv_inertia[0]
+            a[integral] = error
+        a[slow] = pipe * loop.high_pass_rate
+        a[slow, slow] -= loop.high_pass_rate
+        a[band] = pipe * loop.low_pass_rate
+        a[band, slow] -= loop.low_pass_rate
+        a[band, band] -= loop.low_pass_rate
+
+    @property
+    def stable_step(self) -> float:
+        """Longest integration step the explicit method takes on this string: unlimited
+        (inf) when torque-driven; with a speed loop, ``1 / rho`` for the spectral radius
+        ``rho`` of the unsaturated loop's slip Jacobian (its 1 ms low-pass is far faster than
+        the string)."""
+        if self.loop is None:
+            return float("inf")
+        radius = float(np.max(np.abs(np.linalg.eigvals(self.slip_matrix(0.0)))))
+        return 1.0 / radius
 
     def stick_matrix(self) -> FloatArray:
         """Matrix of the linear stick flow (eq. (7)) in the stick state (twists, speeds
@@ -238,6 +408,4 @@ class DrillString:
     def friction_slope(self, speed: float, eps: float) -> float:
         """``q = -dT_b/dw = eps (mu_sb - mu_cb) a exp(-a |w|)`` for slip at ``speed``."""
         p = self.params
-        return float(
-            kernel.friction_slope(abs(speed), eps, p.mu_cb, p.mu_sb, p.friction_decay)
-        )
+        return float(kernel.friction_slope(abs(speed), eps, p.mu_cb, p.mu_sb, p.friction_decay))

@@ -29,6 +29,9 @@ How a rig maps onto the chain of eq. (3) (table, ``n`` pipes, collar, bit):
   rad/s, so the model's rate is ``a = a_si * c_p / J0``.
 
 The SI scale is ``J0 = I_TD``, ``c_p`` as above and ``R_b`` = half the bit diameter.
+
+The top drive's limits (motor torque, setpoint ramp) are an optional section; its
+controllers' gains follow from the string (:meth:`Rig.design_top_drive`).
 """
 
 from __future__ import annotations
@@ -38,6 +41,13 @@ from dataclasses import dataclass, fields
 
 from .modes import TopEnd, characteristic_impedance, first_natural_frequency
 from .parameters import ModelParameters, ParameterError, SIScale, check_non_negative, check_positive
+from .top_drive import (
+    DEFAULT_MAX_TORQUE_NM,
+    DEFAULT_SPEED_RAMP_RAD_S2,
+    ControllerName,
+    TopDrive,
+    design_top_drive,
+)
 
 TABLE_1 = ModelParameters()
 """The paper's Table 1, the source of the default damping ratios."""
@@ -198,6 +208,17 @@ class Friction:
 
 
 @dataclass(frozen=True)
+class TopDriveLimits:
+    """The top drive's motor torque limit (N m) and setpoint ramp (rad/s^2)."""
+
+    max_torque_nm: float = DEFAULT_MAX_TORQUE_NM
+    speed_ramp_rad_s2: float = DEFAULT_SPEED_RAMP_RAD_S2
+
+    def __post_init__(self) -> None:
+        _check_fields(self)
+
+
+@dataclass(frozen=True)
 class Rig:
     """A drill rig's string in SI quantities (see the module doc for the mapping)."""
 
@@ -209,6 +230,7 @@ class Rig:
     damping: Damping
     friction: Friction
     description: str = ""
+    top_drive: TopDriveLimits = TopDriveLimits()
 
     def __post_init__(self) -> None:
         for name in ("name", "description"):
@@ -223,6 +245,7 @@ class Rig:
             ("string", (TubeString, LumpedString)),
             ("damping", (Damping,)),
             ("friction", (Friction,)),
+            ("top_drive", (TopDriveLimits,)),
         ):
             if not isinstance(getattr(self, name), kind):
                 raise ParameterError(f"{name} must be a {' or '.join(k.__name__ for k in kind)}")
@@ -295,3 +318,16 @@ class Rig:
     def pipe_impedance(self) -> float:
         """``zeta = sqrt(k J)`` of a pipe element (N m s/rad), the same for every ``n``."""
         return characteristic_impedance(self.model_parameters(), self.si_scale())
+
+    def design_top_drive(
+        self, controller: ControllerName, gain_overrides: dict[str, float] | None = None
+    ) -> TopDrive:
+        """The rig's top drive under ``controller``, gains from its string (any overridden)."""
+        return design_top_drive(
+            controller,
+            self.model_parameters(),
+            self.si_scale(),
+            gain_overrides,
+            self.top_drive.max_torque_nm,
+            self.top_drive.speed_ramp_rad_s2,
+        )

@@ -2,7 +2,8 @@
 
 A rig file is a YAML mapping with the keys of :class:`~.rig.Rig` (units in the key names):
 ``name``, ``description``, ``top_drive_inertia_kg_m2``, ``bit_diameter_m``,
-``pipe_elements``, ``damping``, ``friction``, and the string in one of two forms: tubes
+``pipe_elements``, ``damping``, ``friction``, optionally ``top_drive`` (``max_torque_nm``,
+``speed_ramp_rad_s2``), and the string in one of two forms: tubes
 (``drill_pipe`` and ``bha`` with ``length_m``, ``outer_diameter_m``, ``inner_diameter_m``,
 plus ``steel``) or lumped (``drill_pipe``, ``collar`` and ``bit`` with ``inertia_kg_m2`` and
 ``stiffness_nm_per_rad``).
@@ -25,11 +26,22 @@ from typing import Any
 import yaml
 
 from .parameters import ParameterError
-from .rig import Damping, Friction, LumpedPart, LumpedString, Rig, Steel, Tube, TubeString
+from .rig import (
+    Damping,
+    Friction,
+    LumpedPart,
+    LumpedString,
+    Rig,
+    Steel,
+    TopDriveLimits,
+    Tube,
+    TubeString,
+)
 
 TUBE_SECTIONS = {"drill_pipe": Tube, "bha": Tube, "steel": Steel}
 LUMPED_SECTIONS = {"drill_pipe": LumpedPart, "collar": LumpedPart, "bit": LumpedPart}
-OTHER_SECTIONS = {"damping": Damping, "friction": Friction}
+OTHER_SECTIONS = {"damping": Damping, "friction": Friction, "top_drive": TopDriveLimits}
+OPTIONAL = ("name", "description", "top_drive")
 SCALARS = ("name", "description", "top_drive_inertia_kg_m2", "bit_diameter_m", "pipe_elements")
 
 _DERIVED_FROM = {
@@ -106,7 +118,7 @@ def rig_from_mapping(data: Any, default_name: str = "rig") -> Rig:
     unknown = sorted(str(key) for key in data if key not in known)
     if unknown:
         raise RigFileError(f"unknown keys {', '.join(unknown)} (known: {', '.join(sorted(known))})")
-    missing = sorted(key for key in known - {"name", "description"} if key not in data)
+    missing = sorted(key for key in known - set(OPTIONAL) if key not in data)
     if missing:
         raise RigFileError(f"missing keys {', '.join(missing)}")
     parts = {name: _section(data, name, kind) for name, kind in sections.items()}
@@ -125,6 +137,11 @@ def rig_from_mapping(data: Any, default_name: str = "rig") -> Rig:
             string=string,
             damping=_section(data, "damping", Damping),
             friction=_section(data, "friction", Friction),
+            top_drive=(
+                _section(data, "top_drive", TopDriveLimits)
+                if "top_drive" in data
+                else TopDriveLimits()
+            ),
         )
     except (ParameterError, OverflowError) as error:
         if isinstance(error, RigFileError):

@@ -1,7 +1,14 @@
-"""Time stepping of the hybrid system: a real-time stepper, ``simulate`` and a batch mode."""
+"""Time stepping of the hybrid system: a real-time stepper, ``simulate`` and a batch mode.
+
+A speed-driven string ramps its setpoint towards the commanded one at the loop's rate
+limit: the stepper cuts an interval where the ramp arrives, so the ramp is exact (a
+setpoint state that moves at a constant rate, then stays), and integrates with steps no
+longer than the loop's :attr:`~.hybrid.DrillString.stable_step`.
+"""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
@@ -9,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import kernel
-from .hybrid import DrillString, EventKind, HybridState, Mode, OperatingPoint
+from .hybrid import Commands, DrillString, EventKind, HybridState, Mode, OperatingPoint, SpeedPoint
 from .parameters import ModelParameters, ParameterError, check_positive
 
 FloatArray = NDArray[np.float64]
@@ -55,31 +62,66 @@ class Stepper:
         self.system = system
         self.state = state.copy()
         self.max_step = check_positive("max_step", max_step)
+        self._step = min(self.max_step, system.stable_step)
         self._event_time = np.empty(event_limit)
         self._event_kind = np.empty(event_limit, dtype=np.int64)
 
-    def advance(self, interval: float, point: OperatingPoint) -> list[Event]:
-        """Advance by ``interval`` at the operating point ``point``; return the events.
+    def advance(self, interval: float, point: Commands) -> list[Event]:
+        """Advance by ``interval`` at the commands ``point`` (an OperatingPoint when
+        torque-driven, a SpeedPoint when speed-driven); return the events.
 
         On a Zeno error the state is left as it was before the call.
         """
         check_positive("interval", interval)
+        self.system.check_commands(point)
         y = self.state.y.copy()
+        mode = int(self.state.mode)
         t0 = self.state.time
-        mode, n_events, status = kernel.advance(
-            y, int(self.state.mode), t0, t0 + interval, self.max_step, point.ups, point.eps,
-            self.system.kernel, self._event_time, self._event_kind,
-        )
-        if status == kernel.STATUS_EVENT_LIMIT:
-            raise ZenoError(
-                f"more than {self._event_time.size} mode switches between tau = {t0:.9g} and "
-                f"{t0 + interval:.9g} (ups = {point.ups}, eps = {point.eps})"
+        events: list[Event] = []
+        t = t0
+        for duration, drive, arrived in self._pieces(interval, point):
+            mode, n_events, status = kernel.advance(
+                y,
+                mode,
+                t,
+                t + duration,
+                self._step,
+                drive,
+                point.eps,
+                self.system.kernel,
+                self._event_time,
+                self._event_kind,
             )
+            if status == kernel.STATUS_EVENT_LIMIT:
+                raise ZenoError(
+                    f"more than {self._event_time.size} mode switches between tau = {t:.9g} "
+                    f"and {t + duration:.9g} ({_describe(point)})"
+                )
+            if arrived is not None:
+                y[self.system.layout.setpoint] = arrived  # the ramp ends exactly on target
+            events.extend(
+                Event(float(self._event_time[i]), EventKind(int(self._event_kind[i])))
+                for i in range(n_events)
+            )
+            t += duration
         self.state = HybridState(y, Mode(mode), t0 + interval)
-        return [
-            Event(float(self._event_time[i]), EventKind(int(self._event_kind[i])))
-            for i in range(n_events)
-        ]
+        return events
+
+    def _pieces(self, interval: float, point: Commands) -> list[tuple[float, float, float | None]]:
+        """The interval as (duration, drive, setpoint reached at its end or None) pieces: one
+        piece at the torque ``ups``; for a speed loop, the setpoint's ramp and its rest."""
+        if isinstance(point, OperatingPoint):
+            return [(interval, point.ups, None)]
+        assert self.system.loop is not None
+        current = float(self.state.y[self.system.layout.setpoint])
+        gap = point.setpoint - current
+        if gap == 0.0:
+            return [(interval, 0.0, None)]
+        rate = math.copysign(self.system.loop.speed_ramp, gap)
+        arrival = gap / rate
+        if arrival >= interval:
+            return [(interval, rate, None)]
+        return [(arrival, rate, point.setpoint), (interval - arrival, 0.0, None)]
 
 
 @dataclass
@@ -91,7 +133,7 @@ class Trajectory:
     mode: IntArray  # (T,) mode at each sample
     events: list[Event]
     system: DrillString
-    point: OperatingPoint
+    point: Commands
     final: HybridState
     status: int = 0
     message: str = "reached t_end"
@@ -124,6 +166,10 @@ class Trajectory:
         stops = [e.time for e in self.events if e.kind == EventKind.STOP and e.time >= start]
         return float(np.mean(np.diff(stops))) if len(stops) >= 2 else float("nan")
 
+    def motor_torque(self) -> FloatArray:
+        """The top drive's motor torque at the samples (speed-driven strings only)."""
+        return np.array([self.system.motor_torque(row) for row in self.y])
+
     def bit_torque(self) -> FloatArray:
         """Torque on bit at the samples (friction in slip, reaction in stick)."""
         return np.array(
@@ -137,7 +183,7 @@ class Trajectory:
 def simulate(
     system: DrillString,
     initial: HybridState,
-    point: OperatingPoint,
+    point: Commands,
     t_end: float,
     output_interval: float = 0.01,
     max_step: float = DEFAULT_STEP,
@@ -153,7 +199,7 @@ def simulate(
 def simulate_pieces(
     system: DrillString,
     initial: HybridState,
-    point: OperatingPoint,
+    point: Commands,
     t_end: float,
     output_interval: float = 0.01,
     max_step: float = DEFAULT_STEP,
@@ -195,8 +241,15 @@ def simulate_pieces(
         if not status:
             message = "reached t_end" if remaining == 0 else "continues in the next piece"
         yield Trajectory(
-            np.array(times), np.array(states), np.array(modes, dtype=np.int64), events, system,
-            point, stepper.state.copy(), status, message,
+            np.array(times),
+            np.array(states),
+            np.array(modes, dtype=np.int64),
+            events,
+            system,
+            point,
+            stepper.state.copy(),
+            status,
+            message,
         )
 
 
@@ -214,16 +267,18 @@ def advance_batch(
     system: DrillString,
     states: FloatArray,
     modes: IntArray,
-    point: OperatingPoint,
+    point: Commands,
     duration: float,
     max_step: float = DEFAULT_STEP,
     event_limit: int = DEFAULT_EVENT_LIMIT,
 ) -> BatchResult:
     """Advance many initial conditions together over ``duration`` (on all cores).
 
-    Each trajectory follows exactly the arithmetic of :class:`Stepper`.
+    Each trajectory follows exactly the arithmetic of :class:`Stepper`. A speed-driven
+    string's states must hold the commanded setpoint already (no ramp in a batch).
     """
     check_positive("duration", duration)
+    system.check_commands(point)
     states = np.array(states, dtype=np.float64, copy=True)
     modes = np.array(modes, dtype=np.int64, copy=True)
     if states.ndim != 2 or states.shape[1] != system.state_size or modes.shape != states.shape[:1]:
@@ -232,13 +287,34 @@ def advance_batch(
         )
     for row, mode in zip(states, modes, strict=True):
         system.check_state(row, Mode(int(mode)))
+    drive = point.ups if isinstance(point, OperatingPoint) else 0.0
+    if isinstance(point, SpeedPoint) and np.any(
+        states[:, system.layout.setpoint] != point.setpoint
+    ):
+        raise ParameterError(
+            f"every state of a batch must hold the setpoint {point.setpoint} already"
+        )
     counts = np.zeros((states.shape[0], len(EventKind)), dtype=np.int64)
     status = np.zeros(states.shape[0], dtype=np.int64)
     kernel.advance_batch(
-        states, modes, duration, max_step, point.ups, point.eps, system.kernel, event_limit,
-        counts, status,
+        states,
+        modes,
+        duration,
+        min(max_step, system.stable_step),
+        drive,
+        point.eps,
+        system.kernel,
+        event_limit,
+        counts,
+        status,
     )
     return BatchResult(states, modes, counts, status)
+
+
+def _describe(point: Commands) -> str:
+    if isinstance(point, OperatingPoint):
+        return f"ups = {point.ups}, eps = {point.eps}"
+    return f"setpoint = {point.setpoint}, eps = {point.eps}"
 
 
 def drill_string(n_pipes: int = 1, **overrides: float) -> DrillString:
