@@ -533,6 +533,17 @@ def test_zero_length_stick_on_the_boundary(string1: DrillString) -> None:
     assert float(string1.bit_speed(state.y)) == 0.0
 
 
+def test_a_bit_without_weight_or_torque_stays_at_rest(string1: DrillString) -> None:
+    """eps = 0 and ups = 0: |tau_r| = 0 = mu_sb eps sits on the limit of eq. (8), which
+    keeps the bit stuck (the inequality is not strict); a torque above 0 releases it."""
+    idle = OperatingPoint(0.0, 0.0)
+    state, times, kinds = run(string1, rest(string1), idle, 1.0)
+    assert kinds == [] and state.mode == Mode.STICK
+    assert np.all(state.y == 0.0)
+    state, times, kinds = run(string1, rest(string1), OperatingPoint(1e-9, 0.0), 1.0)
+    assert kinds == [EventKind.BREAKAWAY_FORWARD] and times[0] < 1e-12
+
+
 def test_permanent_sticking_has_no_chatter(string1: DrillString) -> None:
     """Fig. 3(a): the bit stops once and stays stuck, with its speed exactly zero."""
     n = string1.n_disks

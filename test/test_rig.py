@@ -264,6 +264,9 @@ def _land_mapping(rigs: Path) -> dict[str, Any]:
         (lambda d: d.update(gamma_p=3.0), None, "unknown keys gamma_p"),
         (lambda d: d.update(drill_pipe=[1, 2]), "drill_pipe", "mapping"),
         (lambda d: d["drill_pipe"].update(outer_diameter_m=1e200), None, "overflow"),
+        (lambda d: d["top_drive"].update(max_torque_nm=-1.0), "top_drive.max_torque_nm", "> 0"),
+        (lambda d: d["top_drive"].update(ramp=1.0), "top_drive", "unknown keys ramp"),
+        (lambda d: d.update(top_drive=5), "top_drive", "mapping"),
     ],
 )
 def test_damaged_content_names_the_key(
@@ -278,6 +281,20 @@ def test_damaged_content_names_the_key(
     assert caught.value.field == field
     assert caught.value.path == path
     assert str(caught.value).startswith(f"{path}: ")
+
+
+def test_top_drive_limits_are_optional(rigs: Path, tmp_path: Path) -> None:
+    data = _land_mapping(rigs)
+    assert data["top_drive"] == {"max_torque_nm": 60000.0, "speed_ramp_rad_s2": 2.0}
+    data["top_drive"] = {"max_torque_nm": 45e3}
+    path = tmp_path / "rig.yaml"
+    path.write_text(yaml.safe_dump(data), encoding="utf-8")
+    rig = load_rig(path)
+    assert (rig.top_drive.max_torque_nm, rig.top_drive.speed_ramp_rad_s2) == (45e3, 2.0)
+    assert rig.design_top_drive("stiff_pi").max_torque_nm == 45e3
+    del data["top_drive"]
+    path.write_text(yaml.safe_dump(data), encoding="utf-8")
+    assert load_rig(path).top_drive == load_rig(rigs / "paper.yaml").top_drive
 
 
 def test_unreadable_files(tmp_path: Path) -> None:

@@ -408,7 +408,9 @@ def _earliest_event(h: float, step: StepStart, y1: FloatArray, f1: FloatArray) -
         g0, s0 = event_value(step.y0, step.k1, mode, which, eps, system)
         g1, s1 = event_value(y1, f1, mode, which, eps, system)
         hi = -1.0
-        if g1 <= 0.0:
+        # stick holds while |tau_r| <= mu_sb eps (eq. (8)), so only g < 0 breaks away: a
+        # bit held at exactly the limit (zero torque on a bit with no WOB) stays stuck
+        if g1 < 0.0 or (g1 == 0.0 and mode != 0):
             # g0 <= 0: the mode began on its own boundary and did not get away from it
             hi = 0.0 if g0 <= 0.0 else _bracketed_root(0.0, g0, h, g1, False, step, which)
         elif g0 > 0.0 and hermite_interior_minimum(g0, s0 * h, g1, s1 * h)[0] <= 0.0:
