@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 
 from . import kernel
 from .chain import Chain
+from .kernel import LoopGains
 from .layout import StateLayout, state_layout
 from .parameters import ModelParameters, ParameterError, check_finite, check_non_negative
 from .top_drive import DriveMode, SpeedLoop
@@ -96,6 +97,7 @@ class DrillString:
     chain: Chain = field(init=False)
     layout: StateLayout = field(init=False, repr=False)  # where each part of a state lives
     kernel: kernel.KernelSystem = field(init=False, repr=False)  # what the kernels take
+    kernel_loop: LoopGains | None = field(init=False, repr=False)  # and the speed loop
 
     def __post_init__(self) -> None:
         if self.loop is not None and not isinstance(self.loop, SpeedLoop):
@@ -103,30 +105,18 @@ class DrillString:
         chain = Chain.from_parameters(self.params)
         layout = state_layout(chain.n_disks, self.loop is not None)
         p = self.params
-        loop = self.loop
-        gains = (
-            (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-            if loop is None
-            else (
-                loop.kp,
-                loop.ki,
-                loop.impedance_gain,
-                1.0 / loop.high_pass_time,
-                1.0 / loop.low_pass_time,
-                loop.max_torque,
-            )
-        )
         compiled = kernel.KernelSystem(
-            1.0 / chain.inertia,
-            chain.link_damping,
-            chain.link_stiffness,
-            chain.ground_damping,
-            float(p.mu_cb),
-            float(p.mu_sb),
-            float(p.friction_decay),
-            loop is not None,
-            *(float(g) for g in gains),
+            1.0 / chain.inertia, chain.link_damping, chain.link_stiffness, chain.ground_damping,
+            float(p.mu_cb), float(p.mu_sb), float(p.friction_decay),
         )
+        loop = self.loop
+        gains = None
+        if loop is not None:
+            gains = LoopGains(
+                loop.kp, loop.ki, loop.impedance_gain, 1.0 / loop.high_pass_time,
+                1.0 / loop.low_pass_time, loop.max_torque,
+            )
+        object.__setattr__(self, "kernel_loop", gains)
         object.__setattr__(self, "chain", chain)
         object.__setattr__(self, "layout", layout)
         object.__setattr__(self, "kernel", compiled)
@@ -152,7 +142,8 @@ class DrillString:
         y = y.copy()
         torque = min(self.motor_torque(y), loop.max_torque)
         if loop.ki > 0.0:
-            error, _, _ = kernel.motor_torque(y, new.kernel)
+            assert new.kernel_loop is not None
+            error, _, _ = kernel.motor_torque(y, new.kernel, new.kernel_loop)
             integral = self.layout.loop
             y[integral] = (torque - loop.kp * error) / loop.ki
         return new, y
@@ -304,12 +295,14 @@ class DrillString:
     def motor_torque(self, y: FloatArray) -> float:
         """The top drive's motor torque (speed loop only): the demand clipped to its limits."""
         self._require_loop("the motor torque")
-        return float(kernel.motor_torque(y, self.kernel)[2])
+        assert self.kernel_loop is not None
+        return float(kernel.motor_torque(y, self.kernel, self.kernel_loop)[2])
 
     def motor_saturated(self, y: FloatArray) -> bool:
         """Whether the motor torque is at a limit (0 or the maximum) rather than the demand."""
         self._require_loop("the motor saturation")
-        _, demand, motor = kernel.motor_torque(y, self.kernel)
+        assert self.kernel_loop is not None
+        _, demand, motor = kernel.motor_torque(y, self.kernel, self.kernel_loop)
         return bool(demand != motor)
 
     def setpoint(self, y: FloatArray) -> float:
@@ -336,7 +329,7 @@ class DrillString:
         self.check_commands(commands)
         drive = commands.ups if isinstance(commands, OperatingPoint) else ramp
         out = np.empty_like(y)
-        kernel.vector_field(y, int(mode), drive, commands.eps, self.kernel, out)
+        kernel.vector_field(y, int(mode), drive, commands.eps, self.kernel, self.kernel_loop, out)
         return out
 
     # -- linearisations ----------------------------------------------------------------
@@ -365,7 +358,8 @@ class DrillString:
 
     def _add_loop_rows(self, a: FloatArray, motor_saturated: bool) -> None:
         """The speed loop's part of the slip Jacobian (see :func:`.kernel.motor_torque`)."""
-        loop, layout = self.kernel, self.layout
+        loop, layout = self.kernel_loop, self.layout
+        assert loop is not None
         table = layout.speeds
         integral, slow, band = layout.loop, layout.loop + 1, layout.loop + 2
         pipe = np.zeros(layout.reduced_size)  # gradient of the top link's torque
@@ -380,7 +374,7 @@ class DrillString:
         if motor_saturated:
             a[integral] = error - demand / loop.kp  # back-calculation: e + (tau_m - demand)/Kp
         else:
-            a[table] += demand * loop.inv_inertia[0]
+            a[table] += demand * self.kernel.inv_inertia[0]
             a[integral] = error
         a[slow] = pipe * loop.high_pass_rate
         a[slow, slow] -= loop.high_pass_rate

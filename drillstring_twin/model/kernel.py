@@ -2,11 +2,13 @@
 
 The state vector ``y`` follows :class:`~.layout.StateLayout` (twists, speeds, speed-loop
 states, bit angle, setpoint, work integrals); every kernel takes the string as one
-:class:`KernelSystem` (chain arrays, friction law, speed loop) and reads offsets from its
-layout (:func:`layout_of`). The drive is either a torque command ``ups`` (the paper) or the
-top drive's speed loop of :mod:`.top_drive`, whose motor torque is a function of the state
-(:func:`motor_torque`); the loop's states join the flow, so the events stay those of the
-bit.
+:class:`KernelSystem` (chain arrays and friction law) and reads offsets from its layout
+(:func:`layout_of`). The drive is either a torque command ``ups`` (the paper; ``loop`` is
+None) or the top drive's speed loop of :mod:`.top_drive` (``loop`` is its
+:class:`LoopGains`), whose motor torque is a function of the state (:func:`motor_torque`);
+the loop's states join the flow, so the events stay those of the bit. The loop is an
+argument of its own rather than part of the system so that numba compiles the torque-driven
+kernels without it (a branch on a flag would cost them a fifth of their speed).
 
 Modes: ``+1`` slip forward, ``-1`` slip backward (the sign-symmetric friction of eq. (4)),
 ``0`` stick (eq. (7)). Every event function is positive while its mode holds and the mode
@@ -87,9 +89,9 @@ def friction_slope(slip: float, eps: float, mu_c: float, mu_s: float, decay: flo
 
 
 class KernelSystem(NamedTuple):
-    """The drill string as the compiled kernels see it: the chain arrays of eq. (3), the
-    friction law of eq. (4) and the speed loop (zeros when torque-driven), as one argument.
-    Kernels get the state layout from it with :func:`layout_of`."""
+    """The drill string as the compiled kernels see it: the chain arrays of eq. (3) and the
+    friction law of eq. (4), one argument instead of seven. Kernels get the state layout
+    from it with :func:`layout_of`."""
 
     inv_inertia: FloatArray  # (N,) 1 / J_i
     link_damping: FloatArray  # (N - 1,) c of each link
@@ -98,7 +100,11 @@ class KernelSystem(NamedTuple):
     mu_c: float  # Coulomb friction coefficient mu_cb
     mu_s: float  # static friction coefficient mu_sb
     decay: float  # decay rate a of the Stribeck term
-    speed_loop: bool  # driven by the top drive's speed loop (else by the torque command)
+
+
+class LoopGains(NamedTuple):
+    """The top drive's speed loop as the compiled kernels see it (nondimensional)."""
+
     kp: float  # proportional gain Kp
     ki: float  # integral gain Ki
     impedance_gain: float  # Z on the band-passed top-link torque
@@ -108,13 +114,15 @@ class KernelSystem(NamedTuple):
 
 
 @jit
-def layout_of(system: KernelSystem) -> StateLayout:
-    """The layout of the state vector of ``system``.
+def layout_of(system: KernelSystem, loop: LoopGains | None = None) -> StateLayout:
+    """The layout of the state vector of ``system`` (with a speed loop when ``loop`` is
+    given). Twists and speeds sit at the same offsets in both layouts, so the chain's
+    kernels ask without a loop.
 
     Computed rather than stored in :class:`KernelSystem`: numba's parallel loops cannot
     take a named tuple nested in another.
     """
-    return state_layout(system.inv_inertia.size, system.speed_loop)
+    return state_layout(system.inv_inertia.size, loop is not None)
 
 
 @jit
@@ -184,27 +192,52 @@ def top_link_torque(y: FloatArray, system: KernelSystem) -> float:
 
 
 @jit
-def motor_torque(y: FloatArray, system: KernelSystem) -> tuple[float, float, float]:
+def motor_torque(
+    y: FloatArray, system: KernelSystem, loop: LoopGains
+) -> tuple[float, float, float]:
     """(speed error ``e``, demanded torque ``Kp e + Ki int e``, motor torque) of the speed
     loop (:mod:`.top_drive`): ``e = Omega_sp - w_TD - Z BP tau_pipe``, and the motor torque
     is the demand clipped to ``[0, max_torque]``."""
-    layout = layout_of(system)
-    loop = layout.loop
-    error = y[layout.setpoint] - y[layout.speeds] - system.impedance_gain * y[loop + 2]
-    demand = system.kp * error + system.ki * y[loop]
-    return error, demand, min(max(demand, 0.0), system.max_torque)
+    layout = layout_of(system, loop)
+    states = layout.loop
+    error = y[layout.setpoint] - y[layout.speeds] - loop.impedance_gain * y[states + 2]
+    demand = loop.kp * error + loop.ki * y[states]
+    return error, demand, min(max(demand, 0.0), loop.max_torque)
+
+
+@jit
+def speed_loop_field(
+    y: FloatArray, ramp: float, system: KernelSystem, loop: LoopGains, out: FloatArray
+) -> float:
+    """Write the rates of the loop's states and of the setpoint (``ramp``) into ``out``;
+    return the motor torque."""
+    layout = layout_of(system, loop)
+    error, demand, torque = motor_torque(y, system, loop)
+    states = layout.loop
+    pipe = top_link_torque(y, system)
+    out[states] = error + (torque - demand) / loop.kp  # back-calculation anti-windup
+    out[states + 1] = (pipe - y[states + 1]) * loop.high_pass_rate
+    out[states + 2] = (pipe - y[states + 1] - y[states + 2]) * loop.low_pass_rate
+    out[layout.setpoint] = ramp
+    return torque
 
 
 @jit
 def vector_field(
-    y: FloatArray, mode: int, drive: float, eps: float, system: KernelSystem, out: FloatArray
+    y: FloatArray,
+    mode: int,
+    drive: float,
+    eps: float,
+    system: KernelSystem,
+    loop: LoopGains | None,
+    out: FloatArray,
 ) -> None:
     """Write ``dy/dtau`` of eq. (5) (slip, ``mode = +-1``) or eq. (7) (stick, ``mode = 0``).
 
     ``drive`` is the torque command ``ups`` when torque-driven, and the setpoint's rate of
     change (the ramp) when the speed loop drives: the motor torque then replaces ``ups``.
     """
-    layout = layout_of(system)
+    layout = layout_of(system, loop)
     inv_inertia = system.inv_inertia
     w0 = layout.speeds
     bit = layout.bit_speed
@@ -217,14 +250,8 @@ def vector_field(
         bit_friction = mode * friction_magnitude(slip, eps, system.mu_c, system.mu_s, system.decay)
     dissipation = chain_field(y, system, out)
     torque = drive
-    if system.speed_loop:
-        error, demand, torque = motor_torque(y, system)
-        loop = layout.loop
-        pipe = top_link_torque(y, system)
-        out[loop] = error + (torque - demand) / system.kp  # back-calculation anti-windup
-        out[loop + 1] = (pipe - y[loop + 1]) * system.high_pass_rate
-        out[loop + 2] = (pipe - y[loop + 1] - y[loop + 2]) * system.low_pass_rate
-        out[layout.setpoint] = drive
+    if loop is not None:
+        torque = speed_loop_field(y, drive, system, loop, out)
     out[w0] += torque * inv_inertia[0]
     if mode == 0:
         out[bit] = 0.0
@@ -268,6 +295,7 @@ def rk_step(
     drive: float,
     eps: float,
     system: KernelSystem,
+    loop: LoopGains | None,
     stages: FloatArray,
     y_new: FloatArray,
 ) -> None:
@@ -278,21 +306,21 @@ def rk_step(
     k2, k3, k4, k5, k6 = stages[1], stages[2], stages[3], stages[4], stages[5]
     for j in range(m):
         tmp[j] = y[j] + h * _A21 * k1[j]
-    vector_field(tmp, mode, drive, eps, system, k2)
+    vector_field(tmp, mode, drive, eps, system, loop, k2)
     for j in range(m):
         tmp[j] = y[j] + h * (_A31 * k1[j] + _A32 * k2[j])
-    vector_field(tmp, mode, drive, eps, system, k3)
+    vector_field(tmp, mode, drive, eps, system, loop, k3)
     for j in range(m):
         tmp[j] = y[j] + h * (_A41 * k1[j] + _A42 * k2[j] + _A43 * k3[j])
-    vector_field(tmp, mode, drive, eps, system, k4)
+    vector_field(tmp, mode, drive, eps, system, loop, k4)
     for j in range(m):
         tmp[j] = y[j] + h * (_A51 * k1[j] + _A52 * k2[j] + _A53 * k3[j] + _A54 * k4[j])
-    vector_field(tmp, mode, drive, eps, system, k5)
+    vector_field(tmp, mode, drive, eps, system, loop, k5)
     for j in range(m):
         tmp[j] = y[j] + h * (
             _A61 * k1[j] + _A62 * k2[j] + _A63 * k3[j] + _A64 * k4[j] + _A65 * k5[j]
         )
-    vector_field(tmp, mode, drive, eps, system, k6)
+    vector_field(tmp, mode, drive, eps, system, loop, k6)
     for j in range(m):
         y_new[j] = y[j] + h * (_B1 * k1[j] + _B3 * k3[j] + _B4 * k4[j] + _B5 * k5[j] + _B6 * k6[j])
 
@@ -334,6 +362,7 @@ class StepStart(NamedTuple):
     drive: float
     eps: float
     system: KernelSystem
+    loop: LoopGains | None
     stages: FloatArray  # (6, size) Runge-Kutta stages
     y_probe: FloatArray  # state after a probe step
     dy_probe: FloatArray  # its field
@@ -343,8 +372,8 @@ class StepStart(NamedTuple):
 def _event_after(theta: float, step: StepStart, which: int) -> tuple[float, float]:
     """Event function and slope after a Runge-Kutta step of length ``theta`` from ``y0``."""
     s = step
-    rk_step(s.y0, s.k1, theta, s.mode, s.drive, s.eps, s.system, s.stages, s.y_probe)
-    vector_field(s.y_probe, s.mode, s.drive, s.eps, s.system, s.dy_probe)
+    rk_step(s.y0, s.k1, theta, s.mode, s.drive, s.eps, s.system, s.loop, s.stages, s.y_probe)
+    vector_field(s.y_probe, s.mode, s.drive, s.eps, s.system, s.loop, s.dy_probe)
     return event_value(s.y_probe, s.dy_probe, s.mode, which, s.eps, s.system)
 
 
@@ -455,6 +484,7 @@ def advance(
     drive: float,
     eps: float,
     system: KernelSystem,
+    loop: LoopGains | None,
     event_time: FloatArray,
     event_kind: IntArray,
 ) -> tuple[int, int, int]:
@@ -477,14 +507,14 @@ def advance(
     capacity = event_time.size
     n_events = 0
     t = t_start
-    vector_field(y, mode, drive, eps, system, k1)
+    vector_field(y, mode, drive, eps, system, loop, k1)
     for step in range(1, n_steps + 1):
         t_target = t_end if step == n_steps else t_start + step * (span / n_steps)
         while t < t_target:
             h = t_target - t
-            rk_step(y, k1, h, mode, drive, eps, system, stages, y1)
-            vector_field(y1, mode, drive, eps, system, f1)
-            start = StepStart(y, k1, mode, drive, eps, system, stages, y_event, dy_event)
+            rk_step(y, k1, h, mode, drive, eps, system, loop, stages, y1)
+            vector_field(y1, mode, drive, eps, system, loop, f1)
+            start = StepStart(y, k1, mode, drive, eps, system, loop, stages, y_event, dy_event)
             theta, which = _earliest_event(h, start, y1, f1)
             if theta < 0.0:
                 y[:] = y1
@@ -494,7 +524,7 @@ def advance(
             if n_events >= capacity:
                 return mode, n_events, STATUS_EVENT_LIMIT
             if theta > 0.0:
-                rk_step(y, k1, theta, mode, drive, eps, system, stages, y1)
+                rk_step(y, k1, theta, mode, drive, eps, system, loop, stages, y1)
                 y[:] = y1
             if theta == 0.0 and mode != 0:
                 # released exactly at break-away but the bit does not move off: stick again
@@ -506,7 +536,7 @@ def advance(
             event_time[n_events] = t
             event_kind[n_events] = kind
             n_events += 1
-            vector_field(y, mode, drive, eps, system, k1)
+            vector_field(y, mode, drive, eps, system, loop, k1)
     return mode, n_events, STATUS_OK
 
 
@@ -519,6 +549,7 @@ def advance_batch(
     drive: float,
     eps: float,
     system: KernelSystem,
+    loop: LoopGains | None,
     event_limit: int,
     event_counts: IntArray,
     status: IntArray,
@@ -531,7 +562,7 @@ def advance_batch(
         kinds = np.empty(event_limit, dtype=np.int64)
         row = states[i].copy()
         mode, n_events, code = advance(
-            row, modes[i], 0.0, duration, max_step, drive, eps, system, times, kinds
+            row, modes[i], 0.0, duration, max_step, drive, eps, system, loop, times, kinds
         )
         states[i] = row
         modes[i] = mode

@@ -80,17 +80,10 @@ class Stepper:
         events: list[Event] = []
         t = t0
         for duration, drive, arrived in self._pieces(interval, point):
+            system = self.system
             mode, n_events, status = kernel.advance(
-                y,
-                mode,
-                t,
-                t + duration,
-                self._step,
-                drive,
-                point.eps,
-                self.system.kernel,
-                self._event_time,
-                self._event_kind,
+                y, mode, t, t + duration, self._step, drive, point.eps,
+                system.kernel, system.kernel_loop, self._event_time, self._event_kind,
             )
             if status == kernel.STATUS_EVENT_LIMIT:
                 raise ZenoError(
@@ -297,16 +290,8 @@ def advance_batch(
     counts = np.zeros((states.shape[0], len(EventKind)), dtype=np.int64)
     status = np.zeros(states.shape[0], dtype=np.int64)
     kernel.advance_batch(
-        states,
-        modes,
-        duration,
-        min(max_step, system.stable_step),
-        drive,
-        point.eps,
-        system.kernel,
-        event_limit,
-        counts,
-        status,
+        states, modes, duration, min(max_step, system.stable_step), drive, point.eps,
+        system.kernel, system.kernel_loop, event_limit, counts, status,
     )
     return BatchResult(states, modes, counts, status)
 

@@ -7,7 +7,8 @@ the state only through the bit speed, via ``q = -dT_b/dw_b``
 (:meth:`DrillString.slip_matrix`), and the chain operator is applied link by link, so a step
 costs ``O(N)`` per tangent vector. The scheme is the fixed-step Dormand-Prince 5th-order
 method of :mod:`.kernel` with ``n_steps`` equal steps, applied to the augmented system, so
-``Phi`` is the exact derivative of the discrete flow map.
+``Phi`` is the exact derivative of the discrete flow map. Torque-driven strings only (the
+speed loop's states are not in the tangent field).
 """
 
 from __future__ import annotations
@@ -64,7 +65,7 @@ def _augmented_field(
     """Field of the state (kernel layout) and of the tangent rows; the last row carries the
     command sensitivity when ``param`` is set."""
     layout = layout_of(system)
-    vector_field(y, SLIP_FORWARD, ups, eps, system, dy)
+    vector_field(y, SLIP_FORWARD, ups, eps, system, None, dy)
     w_b = y[layout.bit_speed]
     slope = friction_slope(w_b, eps, system.mu_c, system.mu_s, system.decay)
     _tangent_field(rows, slope, system, drows)
