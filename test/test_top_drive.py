@@ -26,6 +26,7 @@ from drillstring_twin.model import (
     Stepper,
     TopDrive,
     advance_batch,
+    change_pipe_count,
     controller_gains,
     held_rotation,
     initial_state,
@@ -296,3 +297,15 @@ def test_a_batch_needs_the_setpoint_reached(land: Rig) -> None:
         advance_batch(
             system, np.array([held.y]), np.array([1]), SpeedPoint(0.5 * point.setpoint, 1.0), 1.0
         )
+
+
+def test_a_pipe_change_keeps_the_loop_and_the_setpoint(land: Rig) -> None:
+    system, run = run_from_rest(land, "z_torque", 50.0, 50e3, 10.0)
+    state = run.final  # type: ignore[attr-defined]
+    longer = DrillString(system.params.with_pipes(22), system.loop)
+    moved = change_pipe_count(system, state, longer)
+    assert np.array_equal(moved.y[longer.layout.loop_slice], state.y[system.layout.loop_slice])
+    assert longer.setpoint(moved.y) == system.setpoint(state.y)
+    assert change_pipe_count(longer, moved, system).y.tolist() == state.y.tolist()
+    with pytest.raises(ValueError, match="speed-driven state cannot become torque-driven"):
+        change_pipe_count(system, state, DrillString(system.params))

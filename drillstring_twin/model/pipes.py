@@ -11,7 +11,8 @@ Pipes are added and removed at the top, right below the rotary table:
   disks keep their absolute angles and speeds; the removed pipes' kinetic energy and the
   elastic energy difference are lost. Removing is the exact inverse of adding.
 
-The bit angle, the mode and the work integrals carry over unchanged; so does the time.
+The bit angle, the mode and the work integrals carry over unchanged; so does the time, and
+so do a speed loop's states and setpoint (both strings must have the same drive).
 
 :func:`pipe_count` is the inverse of :func:`~.chain.disk_names`: the pipe count of a
 string from its disk (joint) names.
@@ -59,6 +60,8 @@ def change_pipe_count(old: DrillString, state: HybridState, new: DrillString) ->
     """``state`` of ``old`` carried over to ``new`` (another pipe count, see the module doc)."""
     if state.y.shape != (old.state_size,):
         raise ValueError(f"state has shape {state.y.shape}, expected ({old.state_size},)")
+    if old.drive_mode != new.drive_mode:
+        raise ValueError(f"a {old.drive_mode}-driven state cannot become {new.drive_mode}-driven")
     added = new.params.n_pipes - old.params.n_pipes
     twists = old.twists(state.y)
     speeds = old.speeds(state.y)
@@ -70,7 +73,14 @@ def change_pipe_count(old: DrillString, state: HybridState, new: DrillString) ->
         merged = float(np.sum(twists[: removed + 1]))
         new_twists = np.concatenate([[merged], twists[removed + 1 :]])
         new_speeds = np.concatenate([speeds[:1], speeds[removed + 1 :]])
-    y = new.make_state(new_twists, new_speeds, float(old.bit_angle(state.y)))
+    loop = old.layout.loop_slice
+    y = new.make_state(
+        new_twists,
+        new_speeds,
+        float(old.bit_angle(state.y)),
+        loop_states=state.y[loop] if old.layout.has_speed_loop else None,
+        setpoint=float(state.y[old.layout.setpoint]) if old.layout.has_speed_loop else 0.0,
+    )
     new.set_work_integrals(y, old.work_integrals(state.y))
     return HybridState(y, state.mode, state.time)
 
