@@ -1,5 +1,6 @@
 """The model layer: parameters, rigs, chain, state layout, hybrid stick/slip system, top drive
-and its controllers, steppers, equilibria, regime, natural frequencies.
+and its controllers, steppers, equilibria (torque- and speed-driven), regime, natural
+frequencies.
 
 Pure numpy/scipy (numba optional); nothing here imports ROS.
 """
@@ -12,7 +13,6 @@ from .equilibria import (
     SpecialPoint,
     equilibria,
     equilibrium_branch,
-    held_rotation,
     hopf_friction_slope,
     initial_state,
     rotating_state,
@@ -28,6 +28,7 @@ from .pipes import change_pipe_count
 from .regime import Regime, RegimeReport, RegimeThresholds, classify, stick_slip_severity
 from .rig import Rig
 from .rig_file import RigFileError, load_rig, override_rig
+from .speed_equilibria import held_equilibria, held_rotation, held_sticking
 from .stepper import (
     DEFAULT_STEP,
     BatchResult,
@@ -98,7 +99,9 @@ __all__ = [
     "equilibria",
     "equilibrium_branch",
     "first_natural_frequency",
+    "held_equilibria",
     "held_rotation",
+    "held_sticking",
     "hopf_friction_slope",
     "initial_state",
     "load_rig",

@@ -10,16 +10,14 @@ point ``q = q_H(n)``. Along a sweep of ``eps`` or ``ups`` the rotating branch is
 ``w``, which this module samples to detect H, F1 and the boundary-equilibrium point BEB
 (``w -> 0``, where the branch meets the sticking one), then refines by root finding.
 
-A speed loop with integral action holds the top drive at its setpoint, so its constant
-rotation (:func:`held_rotation`) has every disk at the setpoint: each link carries the bit's
-friction plus the ground damping below it, and the motor supplies that plus the top's own.
+The equilibria of a string under a speed loop are in :mod:`.speed_equilibria`; the Hopf
+test here serves both (the loop's rows join the slip Jacobian).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cache
 from typing import Literal
 
 import numpy as np
@@ -27,31 +25,14 @@ from numpy.typing import NDArray
 from scipy.optimize import brentq
 
 from .hybrid import Commands, DrillString, HybridState, Mode, OperatingPoint, SpeedPoint
-from .kernel import friction_magnitude
-from .parameters import ModelParameters, ParameterError
+from .parameters import ParameterError
+from .speed_equilibria import initial_speed_state
+from .stability import REFINE_XTOL, Equilibrium, hopf_friction_slope, hopf_test
+
+__all__ = ["Equilibrium", "hopf_friction_slope", "hopf_test"]  # also from here, as before
 
 FloatArray = NDArray[np.float64]
-ComplexArray = NDArray[np.complex128]
 SweepParameter = Literal["eps", "ups"]
-
-_IMAG_TOL = 1e-9
-REFINE_XTOL = 1e-13
-
-
-@dataclass(frozen=True)
-class Equilibrium:
-    """An equilibrium: ``kind`` is ``"rotation"`` or ``"sticking"``; ``speed`` is the eq. (9)
-    measure (the constant bit speed); ``eigenvalues`` are of the mode's linear flow."""
-
-    kind: Literal["rotation", "sticking"]
-    speed: float
-    state: HybridState
-    eigenvalues: ComplexArray
-
-    @property
-    def stable(self) -> bool:
-        """All eigenvalues in the open left half plane."""
-        return bool(np.max(self.eigenvalues.real) < 0.0)
 
 
 @dataclass(frozen=True)
@@ -143,16 +124,19 @@ def initial_state(system: DrillString, point: Commands, name: InitialStateName) 
     """A named initial state: ``rest`` (no twist, no motion, bit stuck), ``rotating`` (the
     stable constant-rotation equilibrium ``x_c``) or ``sticking`` (the equilibrium ``x_bs``).
     A speed-driven string starts ``rest`` with its setpoint at 0 (it ramps up from there),
-    and ``rotating`` in :func:`held_rotation`.
+    ``rotating`` in :func:`~.speed_equilibria.held_rotation` and ``sticking`` in
+    :func:`~.speed_equilibria.held_sticking`.
 
     Raises ParameterError when the named equilibrium does not exist at ``point``.
     """
     system.check_commands(point)
+    if name not in INITIAL_STATES:
+        raise ParameterError(f"initial state must be one of {INITIAL_STATES}, got {name!r}")
     if name == "rest":
         n = system.n_disks
         return HybridState(system.make_state(np.zeros(n - 1), np.zeros(n)), Mode.STICK)
     if isinstance(point, SpeedPoint):
-        return _initial_speed_state(system, point, name)
+        return initial_speed_state(system, point, name)
     if name == "rotating":
         rotation = stable_rotation(system, point)
         if rotation is None:
@@ -160,70 +144,12 @@ def initial_state(system: DrillString, point: Commands, name: InitialStateName) 
                 f"no stable constant rotation exists at ups = {point.ups}, eps = {point.eps}"
             )
         return rotation.state.copy()
-    if name == "sticking":
-        if not sticking_exists(system, point):
-            raise ParameterError(
-                f"no sticking equilibrium at ups = {point.ups}, eps = {point.eps}: "
-                f"|ups| exceeds the break-away torque mu_sb eps = {system.params.mu_sb * point.eps}"
-            )
-        return sticking_state(system, point.ups)
-    raise ParameterError(f"initial state must be one of {INITIAL_STATES}, got {name!r}")
-
-
-def _initial_speed_state(system: DrillString, point: SpeedPoint, name: str) -> HybridState:
-    if name == "rotating":
-        rotation = held_rotation(system, point)
-        if not rotation.stable:
-            raise ParameterError(
-                f"the constant rotation at the setpoint {point.setpoint} (eps = {point.eps}) "
-                "is unstable under this speed loop"
-            )
-        return rotation.state.copy()
-    if name == "sticking":
+    if not sticking_exists(system, point):  # name == "sticking"
         raise ParameterError(
-            "a speed-driven string has no sticking equilibrium at a setpoint above 0 (the top "
-            "drive winds the string up until the bit breaks away): start from rest"
+            f"no sticking equilibrium at ups = {point.ups}, eps = {point.eps}: "
+            f"|ups| exceeds the break-away torque mu_sb eps = {system.params.mu_sb * point.eps}"
         )
-    raise ParameterError(f"initial state must be one of {INITIAL_STATES}, got {name!r}")
-
-
-def held_rotation(system: DrillString, point: SpeedPoint) -> Equilibrium:
-    """The constant rotation a speed loop holds at ``point``: every disk at the setpoint.
-
-    The loop's integral holds the motor torque ``tau_m = Ki int e`` (so ``e = 0``), the
-    band-passed torque is 0 and the high-pass's state is the top link's torque.
-    ParameterError when the motor cannot supply the torque within its limits, or the
-    loop has no integral action (``Ki = 0``: the top drive then turns below its setpoint).
-    """
-    loop = system.loop
-    if loop is None or not isinstance(point, SpeedPoint):
-        raise ParameterError("held_rotation needs a speed-driven string and a SpeedPoint")
-    speed = point.setpoint
-    if speed <= 0.0:
-        raise ParameterError("a held rotation needs a setpoint above 0")
-    if loop.ki == 0.0:
-        raise ParameterError("without integral action (Ki = 0) the loop holds no setpoint")
-    p = system.params
-    friction = friction_magnitude(speed, point.eps, p.mu_cb, p.mu_sb, p.friction_decay)
-    ground = system.chain.ground_damping
-    below = np.cumsum(ground[::-1])[::-1]  # ground damping of each disk and those below it
-    transmitted = friction + speed * below[1:]  # each link carries what is below it
-    motor = float(transmitted[0] + ground[0] * speed)
-    if motor > loop.max_torque:
-        raise ParameterError(
-            f"holding the setpoint {speed} needs the motor torque {motor:.6g}, above its "
-            f"limit {loop.max_torque:.6g}"
-        )
-    loop_states = np.array([motor / loop.ki, transmitted[0], 0.0])
-    y = system.make_state(
-        transmitted / system.chain.link_stiffness,
-        np.full(system.n_disks, speed),
-        loop_states=loop_states,
-        setpoint=speed,
-    )
-    q = system.friction_slope(speed, point.eps)
-    eigenvalues = np.linalg.eigvals(system.slip_matrix(q)).astype(np.complex128)
-    return Equilibrium("rotation", speed, HybridState(y, Mode.SLIP_FORWARD), eigenvalues)
+    return sticking_state(system, point.ups)
 
 
 def sticking_exists(system: DrillString, point: OperatingPoint) -> bool:
@@ -260,31 +186,6 @@ def stable_rotation(system: DrillString, point: OperatingPoint) -> Equilibrium |
     """The stable constant-rotation equilibrium, if there is one."""
     stable = [e for e in equilibria(system, point) if e.kind == "rotation" and e.stable]
     return stable[-1] if stable else None
-
-
-def hopf_test(system: DrillString, friction_slope: float) -> float:
-    """Largest real part among the complex eigenvalues of the slip Jacobian (zero at Hopf)."""
-    eigenvalues = np.linalg.eigvals(system.slip_matrix(friction_slope))
-    complex_pairs = eigenvalues[np.abs(eigenvalues.imag) > _IMAG_TOL]
-    return float(np.max(complex_pairs.real))
-
-
-@cache
-def _hopf_slope_cached(params: ModelParameters) -> float:
-    system = DrillString(params)
-    low, high = 0.0, 1.0
-    if hopf_test(system, low) >= 0.0:
-        raise ParameterError("the constant rotation is unstable even without friction weakening")
-    while hopf_test(system, high) < 0.0:
-        high *= 2.0
-        if high > 1e6:
-            raise ParameterError("no Hopf bifurcation of the constant rotation was found")
-    return float(brentq(lambda q: hopf_test(system, q), low, high, xtol=REFINE_XTOL))
-
-
-def hopf_friction_slope(system: DrillString) -> float:
-    """``q_H``: the friction slope ``-dT_b/dw`` at which the rotation loses stability (Hopf)."""
-    return _hopf_slope_cached(system.params)
 
 
 def fold_friction_slope(system: DrillString) -> float:

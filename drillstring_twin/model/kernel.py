@@ -368,6 +368,20 @@ class StepStart(NamedTuple):
     dy_probe: FloatArray  # its field
 
 
+class EventLog(NamedTuple):
+    """Where :func:`advance` writes its events: their times and kinds (``EVENT_*``)."""
+
+    time: FloatArray
+    kind: IntArray
+
+
+class BatchOutcome(NamedTuple):
+    """What :func:`advance_batch` counts: events of each kind per trajectory, and status."""
+
+    event_counts: IntArray  # (B, number of event kinds)
+    status: IntArray  # (B,)
+
+
 @jit
 def _event_after(theta: float, step: StepStart, which: int) -> tuple[float, float]:
     """Event function and slope after a Runge-Kutta step of length ``theta`` from ``y0``."""
@@ -485,12 +499,11 @@ def advance(
     eps: float,
     system: KernelSystem,
     loop: LoopGains | None,
-    event_time: FloatArray,
-    event_kind: IntArray,
+    log: EventLog,
 ) -> tuple[int, int, int]:
     """Advance ``y`` (in place) from ``t_start`` to ``t_end`` with steps of at most ``max_step``.
 
-    Events are written to ``event_time``/``event_kind`` (their length is the event limit).
+    Events are written to ``log`` (its length is the event limit).
     Returns ``(mode, number of events, status)``.
     """
     m = y.size
@@ -504,7 +517,7 @@ def advance(
     if span <= 0.0:
         return mode, 0, STATUS_OK
     n_steps = max(1, math.ceil(span / max_step - 1e-9))
-    capacity = event_time.size
+    capacity = log.time.size
     n_events = 0
     t = t_start
     vector_field(y, mode, drive, eps, system, loop, k1)
@@ -533,8 +546,8 @@ def advance(
             else:
                 mode, kind = _switch_mode(y, mode, which, eps, system)
             t = min(t + theta, t_target)
-            event_time[n_events] = t
-            event_kind[n_events] = kind
+            log.time[n_events] = t
+            log.kind[n_events] = kind
             n_events += 1
             vector_field(y, mode, drive, eps, system, loop, k1)
     return mode, n_events, STATUS_OK
@@ -551,18 +564,18 @@ def advance_batch(
     system: KernelSystem,
     loop: LoopGains | None,
     event_limit: int,
-    event_counts: IntArray,
-    status: IntArray,
+    outcome: BatchOutcome,
 ) -> None:
     """Advance many trajectories (rows of ``states``) over ``[0, duration]`` in parallel, in
-    place. ``event_counts[i, kind]`` counts the events of each kind of trajectory ``i``;
-    ``status[i]`` is its :func:`advance` status."""
+    place. ``outcome.event_counts[i, kind]`` counts the events of each kind of trajectory
+    ``i``; ``outcome.status[i]`` is its :func:`advance` status."""
+    event_counts, status = outcome.event_counts, outcome.status
     for i in prange(states.shape[0]):
-        times = np.empty(event_limit)
-        kinds = np.empty(event_limit, dtype=np.int64)
+        log = EventLog(np.empty(event_limit), np.empty(event_limit, dtype=np.int64))
+        kinds = log.kind
         row = states[i].copy()
         mode, n_events, code = advance(
-            row, modes[i], 0.0, duration, max_step, drive, eps, system, loop, times, kinds
+            row, modes[i], 0.0, duration, max_step, drive, eps, system, loop, log
         )
         states[i] = row
         modes[i] = mode

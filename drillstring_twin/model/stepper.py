@@ -63,8 +63,7 @@ class Stepper:
         self.state = state.copy()
         self.max_step = check_positive("max_step", max_step)
         self._step = min(self.max_step, system.stable_step)
-        self._event_time = np.empty(event_limit)
-        self._event_kind = np.empty(event_limit, dtype=np.int64)
+        self._log = kernel.EventLog(np.empty(event_limit), np.empty(event_limit, dtype=np.int64))
 
     def advance(self, interval: float, point: Commands) -> list[Event]:
         """Advance by ``interval`` at the commands ``point`` (an OperatingPoint when
@@ -83,17 +82,17 @@ class Stepper:
             system = self.system
             mode, n_events, status = kernel.advance(
                 y, mode, t, t + duration, self._step, drive, point.eps,
-                system.kernel, system.kernel_loop, self._event_time, self._event_kind,
+                system.kernel, system.kernel_loop, self._log,
             )
             if status == kernel.STATUS_EVENT_LIMIT:
                 raise ZenoError(
-                    f"more than {self._event_time.size} mode switches between tau = {t:.9g} "
+                    f"more than {self._log.time.size} mode switches between tau = {t:.9g} "
                     f"and {t + duration:.9g} ({_describe(point)})"
                 )
             if arrived is not None:
                 y[self.system.layout.setpoint] = arrived  # the ramp ends exactly on target
             events.extend(
-                Event(float(self._event_time[i]), EventKind(int(self._event_kind[i])))
+                Event(float(self._log.time[i]), EventKind(int(self._log.kind[i])))
                 for i in range(n_events)
             )
             t += duration
@@ -291,7 +290,7 @@ def advance_batch(
     status = np.zeros(states.shape[0], dtype=np.int64)
     kernel.advance_batch(
         states, modes, duration, min(max_step, system.stable_step), drive, point.eps,
-        system.kernel, system.kernel_loop, event_limit, counts, status,
+        system.kernel, system.kernel_loop, event_limit, kernel.BatchOutcome(counts, status),
     )
     return BatchResult(states, modes, counts, status)
 

@@ -1,0 +1,69 @@
+"""Stability of equilibria: the :class:`Equilibrium` record and the Hopf test of the
+constant rotation, for the torque-driven string and under a speed loop.
+
+The slip Jacobian at a constant rotation depends on the operating point only through the
+friction slope ``q = -dT_b/dw`` (Section 4.1; MODEL_NOTES), with or without the speed loop
+(its rows are linear), so the Hopf point of the rotation is one value ``q_H`` per string.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import brentq
+
+from .hybrid import DrillString, HybridState
+from .parameters import ModelParameters, ParameterError
+from .top_drive import SpeedLoop
+
+ComplexArray = NDArray[np.complex128]
+
+IMAG_TOL = 1e-9
+"""Eigenvalues with a smaller imaginary part count as real."""
+REFINE_XTOL = 1e-13
+
+
+@dataclass(frozen=True)
+class Equilibrium:
+    """An equilibrium: ``kind`` is ``"rotation"`` or ``"sticking"``; ``speed`` is the eq. (9)
+    measure (the constant bit speed); ``eigenvalues`` are of the mode's linear flow."""
+
+    kind: Literal["rotation", "sticking"]
+    speed: float
+    state: HybridState
+    eigenvalues: ComplexArray
+
+    @property
+    def stable(self) -> bool:
+        """All eigenvalues in the open left half plane."""
+        return bool(np.max(self.eigenvalues.real) < 0.0)
+
+
+def hopf_test(system: DrillString, friction_slope: float) -> float:
+    """Largest real part among the complex eigenvalues of the slip Jacobian (zero at Hopf)."""
+    eigenvalues = np.linalg.eigvals(system.slip_matrix(friction_slope))
+    complex_pairs = eigenvalues[np.abs(eigenvalues.imag) > IMAG_TOL]
+    return float(np.max(complex_pairs.real))
+
+
+@cache
+def _hopf_slope_cached(params: ModelParameters, loop: SpeedLoop | None) -> float:
+    system = DrillString(params, loop)
+    low, high = 0.0, 1.0
+    if hopf_test(system, low) >= 0.0:
+        raise ParameterError("the constant rotation is unstable even without friction weakening")
+    while hopf_test(system, high) < 0.0:
+        high *= 2.0
+        if high > 1e6:
+            raise ParameterError("no Hopf bifurcation of the constant rotation was found")
+    return float(brentq(lambda q: hopf_test(system, q), low, high, xtol=REFINE_XTOL))
+
+
+def hopf_friction_slope(system: DrillString) -> float:
+    """``q_H``: the friction slope ``-dT_b/dw`` at which the rotation loses stability (Hopf),
+    for the torque-driven string or under its speed loop."""
+    return _hopf_slope_cached(system.params, system.loop)
