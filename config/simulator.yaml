@@ -41,3 +41,16 @@
     # -- regime classification --------------------------------------------------------------
     regime_window_s: 20.0      # bit-speed window, seconds of simulated time
     regime_update_hz: 10.0     # classifications per second of simulated time (<= publish_rate_hz)
+    # -- drive: the paper's torque drive, or a top drive's speed loop -------------------------
+    drive_mode: torque         # torque | speed (read-only); speed: cmd/surface_speed sets the setpoint
+    rig: ""                    # a rig file (.yaml) or a shipped rig (paper, land_3000m); read-only
+    top_drive_controller: stiff_pi   # stiff_pi | soft_torque | z_torque (speed mode; live, bumpless)
+    top_drive_kp_nms_per_rad: -1.0   # gains: -1 = the controller's design from the string
+    top_drive_ki_nm_per_rad: -1.0
+    top_drive_impedance_gain: -1.0   # rad/s per N m
+    top_drive_high_pass_s: -1.0
+    top_drive_low_pass_s: -1.0
+    top_drive_max_torque_nm: -1.0    # -1 = the rig's limit, else 60000 N m
+    top_drive_speed_ramp_rad_s2: -1.0   # -1 = the rig's ramp, else 2 rad/s^2
+    initial_surface_speed_rad_s: 0.0    # speed setpoint at start and reset (speed mode)
+    max_surface_speed_rad_s: 30.0       # larger speed commands are rejected (and counted)

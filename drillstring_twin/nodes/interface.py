@@ -14,6 +14,8 @@ from rclpy.qos import (
 )
 
 SURFACE_TORQUE_TOPIC = "cmd/surface_torque"
+SURFACE_SPEED_TOPIC = "cmd/surface_speed"
+"""The top drive's speed setpoint (std_msgs/Float64, rad/s, REP 103); speed mode only."""
 WOB_TOPIC = "cmd/wob"
 JOINT_STATES_TOPIC = "joint_states"
 BIT_TORQUE_TOPIC = "bit_torque"
@@ -28,6 +30,10 @@ ADVISOR_NODE_NAME = "multistability_advisor"
 MODEL_STATUS_NAME = "model parameters"
 """The simulator's /diagnostics status ``<node name>: model parameters`` holds every model
 and SI-scale parameter in force (key: parameter name, value: Python ``repr``)."""
+
+TOP_DRIVE_STATUS_NAME = "top drive"
+"""The simulator's /diagnostics status ``<node name>: top drive``: drive mode, controller,
+setpoint, motor torque, saturation and the gains in force (speed mode)."""
 
 ADVISORY_TOPIC = "advisory"
 RECOMMENDED_SURFACE_TORQUE_TOPIC = "advisor/recommended_surface_torque"

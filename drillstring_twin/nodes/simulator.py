@@ -49,6 +49,7 @@ from .interface import (
     REGIME_TOPIC,
     SIMULATOR_NODE_NAME,
     STATE_QOS,
+    SURFACE_SPEED_TOPIC,
     SURFACE_TORQUE_TOPIC,
     WOB_TOPIC,
 )
@@ -71,13 +72,6 @@ GRAPH_WARNING_PERIOD_S = 10.0
 """The warning about a second simulator on the graph repeats at most this often."""
 
 
-def _settings_refusal(values: Mapping[str, ParameterValue]) -> str | None:
-    """Why a full set of simulator parameter values is inconsistent, or None."""
-    try:
-        SimulatorSettings.from_values(values)
-    except ParameterError as error:
-        return str(error)
-    return None
 
 
 class SimulatorNode(Node):
@@ -91,7 +85,7 @@ class SimulatorNode(Node):
         self._logger = self.get_logger()  # type: ignore[no-untyped-call]
         self._lock = threading.RLock()
         self._parameter_gate = ParameterGate(
-            self, PARAMETER_SPECS, _settings_refusal, self._accept_parameters,
+            self, PARAMETER_SPECS, self._settings_refusal, self._accept_parameters,
             self._refuse_parameter,
         )
         settings = SimulatorSettings.from_values(self._parameter_gate.values)  # ParameterError
@@ -122,15 +116,27 @@ class SimulatorNode(Node):
                 Float64, topic, self._command_callback(kind), COMMAND_QOS,
                 event_callbacks=SubscriptionEventCallbacks(message_lost=self._lost_callback(kind)),
             )
-            for kind, topic in (("surface_torque", SURFACE_TORQUE_TOPIC), ("wob", WOB_TOPIC))
+            for kind, topic in (
+                ("surface_torque", SURFACE_TORQUE_TOPIC),
+                ("wob", WOB_TOPIC),
+                ("surface_speed", SURFACE_SPEED_TOPIC),
+            )
         }
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_service(SetBool, "~/pause", self._on_pause)
         self.create_timer(HEARTBEAT_PERIOD_S, self._heartbeat)
         simulation = self._simulation
+        if settings.top_drive is None:
+            drive = f"{simulation.surface_torque_nm:g} N m"
+        else:
+            drive = (
+                f"speed-driven ({settings.top_drive.controller}) at "
+                f"{simulation.surface_speed_rad_s:g} rad/s"
+            )
         self._logger.info(
-            f"{settings.model.n_pipes} pipe(s), initial state '{settings.initial_state.value}', "
-            f"{simulation.surface_torque_nm:g} N m, {simulation.wob_n:g} N, "
+            (f"rig '{settings.rig.name}', " if settings.rig is not None else "")
+            + f"{settings.model.n_pipes} pipe(s), initial state "
+            f"'{settings.initial_state.value}', {drive}, {simulation.wob_n:g} N, "
             f"publishing at {settings.publish_rate_hz:g} Hz (simulated), "
             f"real-time factor {settings.real_time_factor:g}"
             + (", paused" if self._paused else "")
@@ -228,8 +234,12 @@ class SimulatorNode(Node):
         def on_command(message: Float64, info: Mapping[str, Any]) -> None:
             self._inbox.note_sequence(kind, info.get("publication_sequence_number"))
             value = message.data
-            refusal = self._simulation.accepted.command_refusal(kind, value)
-            if self._inbox.offer(Command(kind, value, self._wall()), refusal):
+            settings = self._simulation.accepted
+            wrong_mode = settings.drive_mode_refusal(kind)
+            refusal = wrong_mode or settings.command_refusal(kind, value)
+            if self._inbox.offer(
+                Command(kind, value, self._wall()), refusal, wrong_drive_mode=bool(wrong_mode)
+            ):
                 return
             with self._lock:
                 self._last_rejection = str(refusal)
@@ -268,7 +278,12 @@ class SimulatorNode(Node):
             response.message = (
                 f"reset to '{simulation.settings.initial_state.value}' at "
                 f"t = {1e-9 * simulation.clock_ns:.3f} s with "
-                f"{simulation.surface_torque_nm:g} N m and {simulation.wob_n:g} N"
+                + (
+                    f"{simulation.surface_torque_nm:g} N m"
+                    if simulation.system.loop is None
+                    else f"the setpoint {simulation.surface_speed_rad_s:g} rad/s"
+                )
+                + f" and {simulation.wob_n:g} N"
             )
         self._logger.info(response.message)
         return response
@@ -302,6 +317,15 @@ class SimulatorNode(Node):
             return self._paused
 
     # -- parameters ----------------------------------------------------------------------
+    def _settings_refusal(self, values: Mapping[str, ParameterValue]) -> str | None:
+        """Why a full set of parameter values is inconsistent, or a change to it refused."""
+        try:
+            settings = SimulatorSettings.from_values(values)
+        except ParameterError as error:
+            return str(error)
+        with self._lock:
+            return self._simulation.accepted.change_refusal(settings)
+
     def _refuse_parameter(self, reason: str) -> None:
         with self._lock:
             self._rejected_parameters += 1
@@ -325,8 +349,9 @@ class SimulatorNode(Node):
         switch = self._simulation.switch_settings()
         if switch is None:
             return
-        if switch.pipe_change is not None:
-            self._logger.info(switch.pipe_change)
+        for change in (switch.pipe_change, switch.loop_change):
+            if change is not None:
+                self._logger.info(change)
         if switch.pacing_changed:
             self._loop.schedule.reanchor(self._simulation.clock_ns)
 

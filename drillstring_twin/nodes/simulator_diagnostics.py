@@ -1,4 +1,5 @@
-"""The simulator's /diagnostics message: regime, real time, input, model parameters, graph.
+"""The simulator's /diagnostics message: regime, real time, input, model parameters, graph,
+top drive.
 
 :class:`DiagnosticsReport` turns a :class:`Snapshot` of the node (taken under its lock)
 into a ``DiagnosticArray``; it remembers the previous report to give the real-time factor
@@ -17,8 +18,9 @@ from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 from drillstring_twin.model import Regime
+from drillstring_twin.model.top_drive import GAIN_NAMES
 
-from .interface import MODEL_STATUS_NAME
+from .interface import MODEL_STATUS_NAME, TOP_DRIVE_STATUS_NAME
 from .simulator_core import Simulation
 from .simulator_graph import GraphCheck
 from .simulator_inbox import InboxCounters
@@ -27,6 +29,8 @@ from .simulator_pacing import Schedule
 _WARN_REGIMES = (Regime.STICK_SLIP, Regime.BIT_STICKING)
 
 HARDWARE_ID = "drillstring"
+
+RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 
 
 @dataclass(frozen=True)
@@ -76,6 +80,7 @@ class DiagnosticsReport:
             self._input(snap),
             self._model(snap),
             self._graph(snap),
+            self._top_drive(snap),
         ]
         message = DiagnosticArray(status=statuses)
         message.header.stamp = snap.stamp
@@ -103,9 +108,9 @@ class DiagnosticsReport:
                 "stick_fraction": report.stick_fraction if report else math.nan,
                 "period_s": report.period if report else math.nan,
                 "mean_bit_speed_rad_s": report.mean_speed if report else math.nan,
-                "surface_torque_nm": simulation.surface_torque_nm,
+                "surface_torque_nm": simulation.drive_torque_nm,
                 "wob_n": simulation.wob_n,
-                "ups": simulation.point.ups,
+                "ups": simulation.drive_torque,
                 "eps": simulation.point.eps,
                 "n_pipes": simulation.settings.model.n_pipes,
                 "sim_time_s": 1e-9 * simulation.clock_ns,
@@ -171,6 +176,8 @@ class DiagnosticsReport:
                 "rejected_commands": rejected,
                 "rejected_surface_torque": counters.rejected["surface_torque"],
                 "rejected_wob": counters.rejected["wob"],
+                "rejected_surface_speed": counters.rejected["surface_speed"],
+                "rejected_wrong_drive_mode": counters.rejected_wrong_drive_mode,
                 "dropped_commands": counters.dropped,
                 "dropped_while_paused": counters.superseded_while_paused,
                 "dropped_queue_full": counters.dropped_queue_full,
@@ -201,5 +208,42 @@ class DiagnosticsReport:
             {
                 "nodes_with_this_name": graph.nodes_with_this_name,
                 "joint_states_publishers": graph.joint_states_publishers,
+            },
+        )
+
+    def _top_drive(self, snap: Snapshot) -> DiagnosticStatus:
+        simulation = snap.simulation
+        settings = simulation.settings
+        top_drive, system = settings.top_drive, simulation.system
+        if top_drive is None or system.loop is None:
+            return self._status(
+                TOP_DRIVE_STATUS_NAME, DiagnosticStatus.OK, "torque-driven (no top drive loop)",
+                {"drive_mode": "torque"},
+            )
+        y = simulation.state.y
+        ramped = settings.scale.speed_to_si(system.setpoint(y))
+        commanded = simulation.surface_speed_rad_s
+        saturated = system.motor_saturated(y)
+        motor = simulation.drive_torque_nm
+        gains = {name: getattr(top_drive.gains, name) for name in GAIN_NAMES}
+        return self._status(
+            TOP_DRIVE_STATUS_NAME,
+            DiagnosticStatus.WARN if saturated else DiagnosticStatus.OK,
+            f"{top_drive.controller}: setpoint {commanded:.4g} rad/s, motor torque "
+            f"{motor:.4g} N m" + (" (saturated)" if saturated else ""),
+            {
+                "drive_mode": "speed",
+                "controller": top_drive.controller,
+                "setpoint_command_rad_s": commanded,
+                "setpoint_command_rpm": commanded * RPM_PER_RAD_S,
+                "setpoint_ramped_rad_s": ramped,
+                "setpoint_ramped_rpm": ramped * RPM_PER_RAD_S,
+                "motor_torque_nm": motor,
+                "motor_saturated": saturated,
+                "max_torque_nm": top_drive.max_torque_nm,
+                "speed_ramp_rad_s2": top_drive.speed_ramp_rad_s2,
+                **gains,
+                "loop_changes": simulation.loop_changes,
+                "last_loop_change": simulation.last_loop_change,
             },
         )

@@ -19,7 +19,7 @@ import threading
 from collections import deque
 from dataclasses import dataclass, field
 
-COMMAND_KINDS = ("surface_torque", "wob")
+COMMAND_KINDS = ("surface_torque", "wob", "surface_speed")
 
 QUEUE_LIMIT = 1000
 """Commands that may wait for the next step while running (ten publish intervals of a
@@ -41,6 +41,7 @@ class InboxCounters:
 
     applied: int = 0
     rejected: dict[str, int] = field(default_factory=lambda: dict.fromkeys(COMMAND_KINDS, 0))
+    rejected_wrong_drive_mode: int = 0  # of those rejected: the other drive mode's command
     superseded_while_paused: int = 0
     dropped_queue_full: int = 0
     sequence_gaps: int = 0
@@ -84,11 +85,15 @@ class CommandInbox:
                 self.counters.superseded_while_paused += len(self._queue) - len(kept)
                 self._queue = deque(kept)
 
-    def offer(self, command: Command, refusal: str | None) -> bool:
-        """Queue ``command`` unless ``refusal`` (why it is invalid) is given; True if queued."""
+    def offer(self, command: Command, refusal: str | None, wrong_drive_mode: bool = False) -> bool:
+        """Queue ``command`` unless ``refusal`` (why it is invalid) is given; True if queued.
+
+        ``wrong_drive_mode``: the refusal is that the command is the other drive mode's.
+        """
         with self._lock:
             if refusal is not None:
                 self.counters.rejected[command.kind] += 1
+                self.counters.rejected_wrong_drive_mode += wrong_drive_mode
                 return False
             queue = self._queue
             if self._paused:

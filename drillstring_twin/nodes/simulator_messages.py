@@ -1,9 +1,10 @@
 """The simulator's state messages (/clock, joint_states, bit_torque) in SI, reused between steps.
 
-Effort in ``joint_states`` (N m): ``rotary_table`` the applied surface torque; ``pipe_i``
-and ``collar`` the torque transmitted by the link below the disk (stiffness times twist
-plus damping times speed difference); ``bit`` the torque on bit (friction in slip, eq. (4);
-reaction in stick, eq. (8)). Stamps are simulated time, the same as ``/clock``.
+Effort in ``joint_states`` (N m): ``rotary_table`` the applied surface torque (in speed
+mode the top drive's motor torque); ``pipe_i`` and ``collar`` the torque transmitted by
+the link below the disk (stiffness times twist plus damping times speed difference);
+``bit`` the torque on bit (friction in slip, eq. (4); reaction in stick, eq. (8)).
+Stamps are simulated time, the same as ``/clock``.
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ class StateMessages:
             system.bit_torque(state.y, state.mode, simulation.point.eps)
         )
         effort = np.empty(system.n_disks)
-        effort[0] = simulation.surface_torque_nm
+        effort[0] = simulation.drive_torque_nm
         effort[1:-1] = system.link_torques(state.y)[1:] * scale.torque_unit
         effort[-1] = bit_torque
         joints = self.joints

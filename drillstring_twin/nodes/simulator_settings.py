@@ -16,18 +16,24 @@ from typing import Any
 
 from drillstring_twin.model import (
     DEFAULT_STEP,
+    Commands,
     DrillString,
     HybridState,
     ModelParameters,
     OperatingPoint,
     ParameterError,
+    Rig,
     SIScale,
+    SpeedLoop,
+    SpeedPoint,
+    TopDrive,
     initial_state,
 )
 from drillstring_twin.model.equilibria import InitialStateName
 from drillstring_twin.model.parameters import command_refusal
 
 from .parameter_spec import Apply, ParameterSpec, ParameterValue
+from .simulator_drive import DRIVE_SPECS, DriveSettings, string_parameters
 
 
 class InitialState(StrEnum):
@@ -169,9 +175,16 @@ _NODE_SPECS = [
 ]
 
 PARAMETER_SPECS: dict[str, ParameterSpec] = {
-    spec.name: spec for spec in [*_model_specs(), *_scale_specs(), *_NODE_SPECS]
+    spec.name: spec
+    for spec in [*_model_specs(), *_scale_specs(), *_NODE_SPECS, *DRIVE_SPECS]
 }
-"""Every parameter of the simulator node, by name (model, SI scales, node)."""
+"""Every parameter of the simulator node, by name (model, SI scales, node, drive)."""
+
+COMMAND_UNITS = {"surface_torque": "N m", "wob": "N", "surface_speed": "rad/s"}
+"""The command kinds and their units."""
+
+_DRIVE_COMMAND = {"surface_torque": "torque", "surface_speed": "speed"}
+"""The command kinds that only one drive mode takes (the WOB applies in both)."""
 
 
 def default_values() -> dict[str, ParameterValue]:
@@ -199,6 +212,9 @@ class SimulatorSettings:
     max_wob_n: float
     regime_window_s: float
     regime_update_hz: float
+    drive: DriveSettings
+    rig: Rig | None
+    top_drive: TopDrive | None  # speed mode: the top drive in force (None: torque-driven)
 
     @classmethod
     def from_values(cls, values: Mapping[str, Any]) -> SimulatorSettings:
@@ -210,8 +226,8 @@ class SimulatorSettings:
             reason = spec.refusal(values[name])
             if reason is not None:
                 raise ParameterError(reason)
-        model = ModelParameters(**{f.name: values[f.name] for f in fields(ModelParameters)})
-        scale = SIScale(**{f.name: values[f.name] for f in fields(SIScale)})
+        model, scale, rig = string_parameters(values)
+        drive = DriveSettings.from_values(values, rig)
         settings = cls(
             model=model,
             scale=scale,
@@ -229,6 +245,9 @@ class SimulatorSettings:
             max_wob_n=values["max_wob_n"],
             regime_window_s=values["regime_window_s"],
             regime_update_hz=values["regime_update_hz"],
+            drive=drive,
+            rig=rig,
+            top_drive=drive.top_drive(model, scale),
         )
         settings._check_consistency()
         return settings
@@ -252,8 +271,9 @@ class SimulatorSettings:
         for kind, value in (
             ("surface_torque", self.initial_surface_torque_nm),
             ("wob", self.initial_wob_n),
+            ("surface_speed", self.drive.initial_surface_speed_rad_s),
         ):
-            reason = self.command_refusal(kind, value)
+            reason = self.limit_refusal(kind, value)
             if reason is not None:
                 raise ParameterError(f"initial command: {reason}")
         if self.regime_samples < 2:
@@ -261,7 +281,24 @@ class SimulatorSettings:
                 f"regime_window_s ({self.regime_window_s:g} s) must hold at least two "
                 f"samples at publish_rate_hz ({self.publish_rate_hz:g})"
             )
-        self.initial_hybrid_state(DrillString(self.model))  # raises if it does not exist
+        self.initial_hybrid_state(self.drill_string())  # raises if it does not exist
+
+    def change_refusal(self, new: SimulatorSettings) -> str | None:
+        """Why a live change from these settings to ``new`` is refused, or None.
+
+        Refused: a drive-mode change, the top drive's settings in torque mode, and a
+        pipe-count change in speed mode or with a rig (set those at start).
+        """
+        reason = self.drive.change_refusal(new.drive)
+        if reason is None and new.model.n_pipes != self.model.n_pipes:
+            if self.rig is not None:
+                reason = (
+                    f"n_pipes changes live only without a rig: with the rig {self.rig.name!r} "
+                    "it re-discretises the string (and its SI scale); set it at start"
+                )
+            elif self.drive.mode == "speed":
+                reason = "n_pipes changes live only in torque mode; set it at start"
+        return reason
 
     # -- derived quantities ------------------------------------------------------------
     @property
@@ -279,12 +316,21 @@ class SimulatorSettings:
         """Classify the window every this many samples."""
         return max(1, round(self.publish_rate_hz / self.regime_update_hz))
 
+    @property
+    def speed_loop(self) -> SpeedLoop | None:
+        """The top drive's speed loop in the model's units (None when torque-driven)."""
+        return None if self.top_drive is None else self.top_drive.speed_loop(self.scale)
+
+    def drill_string(self) -> DrillString:
+        """The model these settings run: torque-driven, or driven by the speed loop."""
+        return DrillString(self.model, self.speed_loop)
+
     def model_values(self) -> dict[str, int | float]:
         """Every model and SI-scale parameter in force, by its parameter name.
 
         The simulator publishes these in ``/diagnostics`` (status ``model parameters``,
         values as ``repr``) so that a consumer such as the advisor can check that it
-        analyses the model the twin runs.
+        analyses the model the twin runs. With a rig they are the rig's derived values.
         """
         values: dict[str, int | float] = {}
         for group in (self.model, self.scale):
@@ -297,15 +343,46 @@ class SimulatorSettings:
             ups=self.scale.torque_from_si(surface_torque_nm), eps=self.scale.wob_from_si(wob_n)
         )
 
+    def commands(
+        self, surface_torque_nm: float, wob_n: float, surface_speed_rad_s: float
+    ) -> Commands:
+        """The model's commands in the drive mode: torque and WOB, or setpoint and WOB."""
+        if self.drive.mode == "torque":
+            return self.operating_point(surface_torque_nm, wob_n)
+        return SpeedPoint(
+            setpoint=self.scale.speed_from_si(surface_speed_rad_s),
+            eps=self.scale.wob_from_si(wob_n),
+        )
+
+    def drive_mode_refusal(self, kind: str) -> str | None:
+        """Why a command of ``kind`` is refused in this drive mode (the other mode's), or None."""
+        mode = _DRIVE_COMMAND.get(kind)
+        if mode is None or mode == self.drive.mode:
+            return None
+        wanted = next(k for k, m in _DRIVE_COMMAND.items() if m == self.drive.mode)
+        return (
+            f"{kind} commands apply only in {mode} mode; drive_mode is {self.drive.mode} "
+            f"(send {wanted})"
+        )
+
     def command_refusal(self, kind: str, value: float) -> str | None:
-        """Why a command is refused (not finite, outside the configured limits), or None."""
+        """Why a command is refused (the other drive mode's, not finite, outside the
+        configured limits), or None."""
+        return self.drive_mode_refusal(kind) or self.limit_refusal(kind, value)
+
+    def limit_refusal(self, kind: str, value: float) -> str | None:
+        """Why a command value is refused (not finite, outside the configured limits)."""
         if kind == "surface_torque":
-            low, high, unit = self.min_surface_torque_nm, self.max_surface_torque_nm, "N m"
+            low, high = self.min_surface_torque_nm, self.max_surface_torque_nm
         elif kind == "wob":
-            low, high, unit = self.min_wob_n, self.max_wob_n, "N"
+            low, high = self.min_wob_n, self.max_wob_n
+        elif kind == "surface_speed":
+            low, high = 0.0, self.drive.max_surface_speed_rad_s
         else:
             raise ValueError(f"unknown command kind {kind!r}")
-        return command_refusal(kind, value, unit, low, high, non_negative=kind == "wob")
+        return command_refusal(
+            kind, value, COMMAND_UNITS[kind], low, high, non_negative=kind != "surface_torque"
+        )
 
     def initial_hybrid_state(self, system: DrillString) -> HybridState:
         """The configured initial state for ``system`` at the initial commands (time 0).
@@ -313,11 +390,17 @@ class SimulatorSettings:
         The state is the model's :func:`~drillstring_twin.model.initial_state`; raises
         ParameterError, naming the SI commands, when it does not exist there.
         """
-        point = self.operating_point(self.initial_surface_torque_nm, self.initial_wob_n)
+        point = self.commands(
+            self.initial_surface_torque_nm, self.initial_wob_n,
+            self.drive.initial_surface_speed_rad_s,
+        )
+        if isinstance(point, SpeedPoint):
+            at = f"{self.drive.initial_surface_speed_rad_s:g} rad/s, {self.initial_wob_n:g} N"
+        else:
+            at = f"{self.initial_surface_torque_nm:g} N m, {self.initial_wob_n:g} N"
         try:
             return initial_state(system, point, _MODEL_INITIAL_STATES[self.initial_state])
         except ParameterError as error:
             raise ParameterError(
-                f"initial_state '{self.initial_state.value}' at "
-                f"{self.initial_surface_torque_nm:g} N m, {self.initial_wob_n:g} N: {error}"
+                f"initial_state '{self.initial_state.value}' at {at}: {error}"
             ) from None
