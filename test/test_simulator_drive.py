@@ -81,7 +81,7 @@ def test_a_bad_rig_is_refused_with_the_reason(tmp_path: Path) -> None:
         _settings(rig=str(tmp_path / "missing.yaml"))
     damaged = tmp_path / "damaged.yaml"
     damaged.write_text("name: x\npipe_elements: [1\n")
-    with pytest.raises(RigFileError, match="damaged.yaml"):
+    with pytest.raises(RigFileError, match=r"damaged\.yaml"):
         _settings(rig=str(damaged))
 
 
