@@ -60,6 +60,10 @@ def test_a_rig_sets_the_model_and_n_pipes_overrides_its_elements(tmp_path: Path)
     ten = _settings(rig="land_3000m", n_pipes=10)
     assert ten.model == override_rig(LAND, {"pipe_elements": 10}).model_parameters()
     assert ten.scale.pipe_damping == pytest.approx(10 * 31.75)
+    paper, table_1 = _settings(rig="paper"), _settings()
+    assert paper.scale == table_1.scale
+    for name, value in table_1.model_values().items():
+        assert paper.model_values()[name] == pytest.approx(value, rel=1e-9), name
     path = tmp_path / "copy.yaml"
     path.write_text(config_file("rigs", "land_3000m.yaml").read_text())
     assert _settings(rig=str(path)).model == settings.model
