@@ -216,7 +216,7 @@ def test_paused_inbox_keeps_the_latest_command_of_each_topic() -> None:
     assert queued == 2
     assert counters.superseded_while_paused == 1 + 1000  # the collapse, then every offer
     assert counters.dropped == 1001
-    assert counters.rejected == {"surface_torque": 0, "wob": 1}
+    assert counters.rejected == {"surface_torque": 0, "wob": 1, "surface_speed": 0}
     # the latest of each, in arrival order
     assert [(c.kind, c.value) for c in inbox.take()] == [
         ("wob", 1008.0), ("surface_torque", 1009.0)
