@@ -150,8 +150,15 @@ def test_initial_states_in_speed_mode() -> None:
     with pytest.raises(ParameterError, match="initial_state 'rotating' at 0 rad/s, 50000 N: "
                                              "a held rotation needs a setpoint above 0"):
         _speed(initial_state="rotating")
-    with pytest.raises(ParameterError, match="initial_state 'sticking' at 0 rad/s"):
-        _speed(initial_state="sticking")
+    idle = _speed(initial_state="sticking")  # setpoint 0: the string rests, bit stuck
+    assert np.all(idle.initial_hybrid_state(idle.drill_string()).y == 0.0)
+    with pytest.raises(ParameterError, match=f"initial_state 'sticking' at {SETPOINT:g} rad/s"
+                       ".*the motor's torque limit exceeds the break-away torque"):
+        _speed(initial_state="sticking", initial_surface_speed_rad_s=SETPOINT)
+    held = _speed(initial_state="sticking", initial_surface_speed_rad_s=SETPOINT,
+                  top_drive_max_torque_nm=2000.0)  # below mu_sb W R_b = 4318 N m: held stuck
+    system = held.drill_string()
+    assert system.motor_saturated(held.initial_hybrid_state(system).y)
 
 
 def test_live_changes_refused_by_mode_and_rig() -> None:
@@ -165,10 +172,27 @@ def test_live_changes_refused_by_mode_and_rig() -> None:
     assert "read-only" in str(torque.change_refusal(_settings(drive_mode="speed")))
     assert speed.change_refusal(_speed(top_drive_controller="z_torque")) is None
     assert "without a rig" in str(speed.change_refusal(_speed(n_pipes=10)))
-    bare = _settings(drive_mode="speed")
-    assert "only in torque mode" in str(bare.change_refusal(_settings(drive_mode="speed",
-                                                                      n_pipes=2)))
+    bare = _settings(drive_mode="speed", initial_surface_speed_rad_s=5.0)
+    assert bare.change_refusal(_settings(drive_mode="speed", n_pipes=2)) is None
     assert torque.change_refusal(_settings(n_pipes=2)) is None  # as before
+
+
+def test_a_live_pipe_change_in_speed_mode_keeps_the_motor_torque() -> None:
+    settings = _settings(drive_mode="speed", initial_surface_speed_rad_s=5.0)
+    simulation = Simulation(settings)
+    for _ in range(40):
+        simulation.step()
+    before = simulation.system.motor_torque(simulation.state.y)
+    setpoint = simulation.system.setpoint(simulation.state.y)
+    simulation.accepted = _settings(
+        drive_mode="speed", initial_surface_speed_rad_s=5.0, n_pipes=2
+    )
+    switch = simulation.switch_settings()
+    assert switch is not None and switch.pipe_change is not None
+    assert simulation.system.params.n_pipes == 2
+    assert simulation.system.motor_torque(simulation.state.y) == pytest.approx(before, rel=1e-9)
+    assert simulation.system.setpoint(simulation.state.y) == setpoint
+    simulation.step()
 
 
 def test_speed_mode_follows_the_setpoint_like_the_model() -> None:

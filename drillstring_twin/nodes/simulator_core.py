@@ -150,7 +150,7 @@ class Simulation:
         loop_changed = new_loop != self.system.loop
         if new.model != old.model or loop_changed:
             system = DrillString(new.model, self.system.loop)
-            if new.model.n_pipes != old.model.n_pipes:  # torque-driven only (change_refusal)
+            if new.model.n_pipes != old.model.n_pipes:  # carries the loop's states along
                 state = change_pipe_count(self.system, state, system)
                 pipe_change = self._record_pipe_change(old, new.model.n_pipes, state, system)
             if new_loop is not None and loop_changed:

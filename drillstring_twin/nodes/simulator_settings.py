@@ -287,17 +287,14 @@ class SimulatorSettings:
         """Why a live change from these settings to ``new`` is refused, or None.
 
         Refused: a drive-mode change, the top drive's settings in torque mode, and a
-        pipe-count change in speed mode or with a rig (set those at start).
+        pipe-count change with a rig (it would re-discretise the string; set it at start).
         """
         reason = self.drive.change_refusal(new.drive)
-        if reason is None and new.model.n_pipes != self.model.n_pipes:
-            if self.rig is not None:
-                reason = (
-                    f"n_pipes changes live only without a rig: with the rig {self.rig.name!r} "
-                    "it re-discretises the string (and its SI scale); set it at start"
-                )
-            elif self.drive.mode == "speed":
-                reason = "n_pipes changes live only in torque mode; set it at start"
+        if reason is None and new.model.n_pipes != self.model.n_pipes and self.rig is not None:
+            reason = (
+                f"n_pipes changes live only without a rig: with the rig {self.rig.name!r} "
+                "it re-discretises the string (and its SI scale); set it at start"
+            )
         return reason
 
     # -- derived quantities ------------------------------------------------------------
