@@ -3,9 +3,9 @@
 Every subcommand keeps the forms documented in the README, since others script them.
 This module only dispatches and turns every failure into a one-line message and an exit
 code (:data:`cli_args.EXIT_CODES_HELP`): no traceback reaches the user. The subcommands
-live in :mod:`.cli_simulate`, :mod:`.analysis.cli`, :mod:`.analysis.cli_regions` and
-:mod:`.bag_cli`; they are imported inside :func:`main`, so that Ctrl-C while the model
-loads is caught as well.
+live in :mod:`.cli_simulate`, :mod:`.cli_controllers`, :mod:`.analysis.cli`,
+:mod:`.analysis.cli_regions` and :mod:`.bag_cli`; they are imported inside :func:`main`, so
+that Ctrl-C while the model loads is caught as well.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ PROGRAM = "drillstring-twin"
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
-    from . import bag_cli, cli_simulate
+    from . import bag_cli, cli_controllers, cli_simulate
     from .analysis import cli as analysis_cli
     from .analysis import cli_regions
 
@@ -40,6 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     cli_simulate.register_cli(commands, EXIT_CODES_HELP)  # simulate, equilibria
+    cli_controllers.register_cli(commands, EXIT_CODES_HELP)  # controllers
     analysis_cli.register_cli(commands, EXIT_CODES_HELP)  # bifurcation, reproduce
     cli_regions.register_cli(commands, EXIT_CODES_HELP)  # boundaries, region, basins
     bag_cli.register_cli(commands)  # bag info|plot|repair|replay

@@ -5,6 +5,10 @@ period and eq. (9) mean bit speed come from the last ``--window``, the plot from
 ``RunLimits.record_samples`` samples, the JSON lists the newest ``RunLimits.kept_events``
 events (with the count of all). Handlers return an exit code; bad arguments raise
 ``ValueError`` (``ParameterError``, ``cli_args.ArgumentRangeError``), which the caller reports.
+
+The string is the paper's (``--n`` pipes, the default SI scale) or a rig's (``--rig``). The
+drive is a torque command (``--drive torque``, the default: ``--ups``/``--torque-nm``) or the
+top drive's speed loop (``--drive speed``: ``--speed-rad-s``, ``--controller``, ``--gain``).
 """
 
 from __future__ import annotations
@@ -12,12 +16,15 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from dataclasses import asdict
+from pathlib import Path
 from typing import Any
 
 from . import model
 from .cli_args import (
     EXIT_FAILED,
     EXIT_OK,
+    ArgumentRangeError,
     add_sweep_arguments,
     check,
     check_sweep,
@@ -29,16 +36,32 @@ from .cli_args import (
 )
 from .long_run import RunLimits, run_bounded, sample_bytes
 from .model import (
+    CONTROLLERS,
+    DRIVE_MODES,
     INITIAL_STATES,
+    Commands,
     DrillString,
     ModelParameters,
     OperatingPoint,
+    ParameterError,
+    Rig,
+    RigFileError,
     SIScale,
+    SpeedPoint,
+    TopDrive,
     classify,
+    design_top_drive,
     equilibrium_branch,
+    first_natural_frequency,
     initial_state,
+    load_rig,
+    override_rig,
 )
+from .model.top_drive import GAIN_NAMES
+from .nodes.resources import config_file
 from .output import ProgressLines, text_stream, write_json
+
+RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 
 
 def _finite_or_none(value: float) -> float | None:
@@ -46,19 +69,122 @@ def _finite_or_none(value: float) -> float | None:
     return value if math.isfinite(value) else None
 
 
-def _operating_point(args: argparse.Namespace, scale: SIScale) -> OperatingPoint:
-    """The command from ``--eps/--ups`` or their SI forms ``--wob-n/--torque-nm``."""
+def shipped_rigs() -> list[str]:
+    """Names of the rigs installed with the package (``config/rigs/NAME.yaml``)."""
+    return sorted(path.stem for path in config_file("rigs").glob("*.yaml"))
+
+
+def rig_argument(text: str) -> Rig:
+    """``--rig``: a rig file's path, or the name of a shipped rig (``land_3000m``)."""
+    path = Path(text)
+    if not path.exists() and path.suffix == "" and path.name == text:
+        path = config_file("rigs", text + ".yaml")
+        if not path.exists():
+            raise argparse.ArgumentTypeError(
+                f"no rig file {text!r} and no shipped rig of that name "
+                f"(shipped: {', '.join(shipped_rigs()) or 'none'})"
+            )
+    try:
+        return load_rig(path)
+    except RigFileError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+
+
+def gain_argument(text: str) -> tuple[str, float]:
+    """``--gain NAME=VALUE``: one gain of the speed loop (``model.top_drive.GAIN_NAMES``)."""
+    name, equals, value = text.partition("=")
+    name = name.strip()
+    if not equals:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    if name not in GAIN_NAMES:
+        raise argparse.ArgumentTypeError(
+            f"unknown gain {name!r} (known: {', '.join(GAIN_NAMES)})"
+        )
+    try:
+        return name, finite_float(value)
+    except argparse.ArgumentTypeError as error:
+        raise argparse.ArgumentTypeError(f"{name}: {error}") from None
+
+
+def _string(args: argparse.Namespace) -> tuple[ModelParameters, SIScale, Rig | None]:
+    """The model parameters and SI scale: the paper's string of ``--n`` pipes, or the
+    ``--rig`` (with ``--n`` overriding its ``pipe_elements``)."""
+    if args.rig is None:
+        return ModelParameters(n_pipes=args.n or 1), SIScale(), None
+    rig = args.rig if args.n is None else override_rig(args.rig, {"pipe_elements": args.n})
+    return rig.model_parameters(), rig.si_scale(), rig
+
+
+def _check_drive_flags(args: argparse.Namespace) -> None:
+    """Refuse the flags of the other drive, naming each."""
+    if args.drive == "speed":
+        for flag, value in (("--ups", args.ups), ("--torque-nm", args.torque_nm)):
+            check(
+                value is None, flag,
+                "not with --drive speed (the speed loop sets the torque); give --speed-rad-s",
+            )
+        check(args.speed_rad_s is not None, "--speed-rad-s", "required with --drive speed")
+        return
+    for flag, value in (
+        ("--speed-rad-s", args.speed_rad_s), ("--controller", args.controller),
+        ("--gain", args.gain),
+    ):
+        check(
+            value is None, flag,
+            "only with --drive speed (the torque drive has no speed loop)",
+        )
+
+
+def top_drive(
+    controller: str, params: ModelParameters, scale: SIScale, rig: Rig | None,
+    gains: list[tuple[str, float]] | None,
+) -> TopDrive:
+    """The top drive of ``controller`` for the string, any ``--gain`` overrides applied
+    (an out-of-range gain is refused naming ``--gain``)."""
+    overrides = dict(gains or [])
+    name = model.top_drive.check_controller(controller)
+    try:
+        if rig is not None:
+            return rig.design_top_drive(name, overrides)
+        return design_top_drive(name, params, scale, overrides)
+    except ParameterError as error:
+        if not overrides:
+            raise
+        raise ArgumentRangeError(f"argument --gain: {error}") from None
+
+
+def _commands(args: argparse.Namespace, scale: SIScale) -> Commands:
+    """The commands: ``--eps/--wob-n`` with ``--ups/--torque-nm`` (torque drive) or with
+    ``--speed-rad-s`` (speed drive)."""
     check(
         (args.eps is None) != (args.wob_n is None), "--eps",
         "give exactly one of --eps and --wob-n",
     )
+    eps = args.eps if args.eps is not None else scale.wob_from_si(args.wob_n)
+    if args.drive == "speed":
+        return SpeedPoint(setpoint=scale.speed_from_si(args.speed_rad_s), eps=eps)
     check(
         (args.ups is None) != (args.torque_nm is None), "--ups",
         "give exactly one of --ups and --torque-nm",
     )
-    eps = args.eps if args.eps is not None else scale.wob_from_si(args.wob_n)
     ups = args.ups if args.ups is not None else scale.torque_from_si(args.torque_nm)
     return OperatingPoint(ups=ups, eps=eps)
+
+
+def _operating_point_json(point: Commands, scale: SIScale) -> dict[str, float]:
+    if isinstance(point, SpeedPoint):
+        return {
+            "eps": point.eps,
+            "setpoint": point.setpoint,
+            "wob_n": scale.wob_to_si(point.eps),
+            "setpoint_rad_s": scale.speed_to_si(point.setpoint),
+        }
+    return {
+        "eps": point.eps,
+        "ups": point.ups,
+        "wob_n": scale.wob_to_si(point.eps),
+        "torque_nm": scale.torque_to_si(point.ups),
+    }
 
 
 def _memory_text(n_bytes: float) -> str:
@@ -100,9 +226,13 @@ def _regime_window(
 
 
 def _run_simulate(args: argparse.Namespace) -> int:
-    scale = SIScale()
-    system = DrillString(ModelParameters(n_pipes=args.n))
-    point = _operating_point(args, scale)
+    _check_drive_flags(args)
+    params, scale, rig = _string(args)
+    drive = None
+    if args.drive == "speed":
+        drive = top_drive(args.controller or "stiff_pi", params, scale, rig, args.gain)
+    system = DrillString(params, None if drive is None else drive.speed_loop(scale))
+    point = _commands(args, scale)
     t_end = scale.time_from_si(args.t_end) if args.si else args.t_end
     limits = RunLimits()
     window = _regime_window(args, system, t_end, scale, limits)
@@ -140,6 +270,30 @@ def _run_simulate(args: argparse.Namespace) -> int:
         file=out,
     )
     print(f"events:          {run.event_count}", file=out)
+    speed_drive: dict[str, Any] = {}
+    if drive is not None:
+        assert isinstance(point, SpeedPoint)
+        peak = scale.torque_to_si(float(trajectory.motor_torque()[in_window].max()))
+        setpoint = scale.speed_to_si(point.setpoint)
+        speed_drive = {
+            "controller": drive.controller,
+            "setpoint_rad_s": setpoint,
+            "peak_motor_torque_nm": peak,
+            "max_motor_torque_nm": drive.max_torque_nm,
+            "gains": asdict(drive.gains),
+            "f1_hz": first_natural_frequency(params, scale, "fixed"),
+        }
+        print(f"controller:      {drive.controller}", file=out)
+        print(
+            f"setpoint:        {setpoint:.6g} rad/s ({setpoint * RPM_PER_RAD_S:.4g} rpm)",
+            file=out,
+        )
+        window_unit = " s" if args.si else ""
+        print(
+            f"motor torque:    {peak:.6g} N m (peak over the last {shown_window:g}{window_unit}; "
+            f"limit {drive.max_torque_nm:.6g})",
+            file=out,
+        )
     if args.json:
         document: dict[str, Any] = {
             "regime": report.regime.value,
@@ -154,16 +308,14 @@ def _run_simulate(args: argparse.Namespace) -> int:
             "event_count": run.event_count,
             "events_omitted": run.events_omitted,
             "units": {"time": units[0], "speed": units[1]},
-            "operating_point": {
-                "eps": point.eps,
-                "ups": point.ups,
-                "wob_n": scale.wob_to_si(point.eps),
-                "torque_nm": scale.torque_to_si(point.ups),
-            },
-            "n_pipes": args.n,
+            "operating_point": _operating_point_json(point, scale),
+            "n_pipes": params.n_pipes,
             "initial": args.initial,
             "t_end": args.t_end,
             "status": trajectory.message,
+            "drive": args.drive,
+            **speed_drive,
+            **({} if rig is None else {"rig": rig.name}),
         }
         write_json(document, args.json)
     if args.plot and run.record is not None:
@@ -174,7 +326,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
 
 
 def _plot_simulation(
-    path: str, trajectory: model.Trajectory, point: OperatingPoint, scale: SIScale | None
+    path: str, trajectory: model.Trajectory, point: Commands, scale: SIScale | None
 ) -> None:
     from .plots import time_response
 
@@ -184,18 +336,26 @@ def _plot_simulation(
         name: speeds[:, names.index(name)] for name in ("rotary_table", "pipe_1", "collar", "bit")
     }
     torque = trajectory.bit_torque()
+    motor = trajectory.motor_torque() if isinstance(point, SpeedPoint) else None
     static = trajectory.system.params.break_away_torque(point.eps)
     time = trajectory.t
-    labels = ("nondimensional time", "angular speed", "torque on bit")
+    torque_name = "torque" if motor is not None else "torque on bit"
+    labels = ("nondimensional time", "angular speed", torque_name)
     if scale is not None:
         time = time * scale.time_unit
         shown = {name: values * scale.speed_unit for name, values in shown.items()}
         torque, static = torque * scale.torque_unit, static * scale.torque_unit
-        labels = ("time [s]", "angular speed [rad/s]", "torque on bit [N m]")
+        motor = None if motor is None else motor * scale.torque_unit
+        labels = ("time [s]", "angular speed [rad/s]", f"{torque_name} [N m]")
+    if isinstance(point, SpeedPoint):
+        assert trajectory.system.loop is not None
+        command = f"{trajectory.system.loop.controller}, setpoint = {point.setpoint:g}"
+    else:
+        command = f"ups = {point.ups:g}"
     time_response(
         path, time, shown, torque, static, time_label=labels[0], speed_label=labels[1],
-        torque_label=labels[2],
-        title=f"n = {trajectory.system.params.n_pipes}, eps = {point.eps:g}, ups = {point.ups:g}",
+        torque_label=labels[2], motor_torque=motor,
+        title=f"n = {trajectory.system.params.n_pipes}, eps = {point.eps:g}, {command}",
     )
 
 
@@ -227,7 +387,15 @@ def register_cli(subparsers: Any, epilog: str) -> None:
         "simulate", help="simulate one run and classify its regime", epilog=epilog,
         formatter_class=formatter,
     )
-    sim.add_argument("--n", type=positive_int, default=1, help="number of pipes (default 1)")
+    sim.add_argument(
+        "--rig", type=rig_argument, metavar="FILE|NAME",
+        help="the string of a rig file, or of a shipped rig by name (land_3000m, paper); "
+        "default: the paper's string with --n pipes",
+    )
+    sim.add_argument(
+        "--n", type=positive_int,
+        help="number of pipes (default 1; with --rig: overrides its pipe_elements)",
+    )
     sim.add_argument("--eps", type=non_negative_float, help="weight on bit, nondimensional")
     sim.add_argument(
         "--wob-n", type=non_negative_float, help="weight on bit in N (instead of --eps)"
@@ -235,6 +403,23 @@ def register_cli(subparsers: Any, epilog: str) -> None:
     sim.add_argument("--ups", type=finite_float, help="surface torque, nondimensional")
     sim.add_argument(
         "--torque-nm", type=finite_float, help="surface torque in N m (instead of --ups)"
+    )
+    sim.add_argument(
+        "--drive", choices=DRIVE_MODES, default="torque",
+        help="torque: a torque command (--ups/--torque-nm, the default); speed: the top "
+        "drive's speed loop holds --speed-rad-s",
+    )
+    sim.add_argument(
+        "--speed-rad-s", type=non_negative_float, metavar="W",
+        help="speed setpoint in rad/s (--drive speed; ramped up from 0 when --initial rest)",
+    )
+    sim.add_argument(
+        "--controller", choices=CONTROLLERS,
+        help="speed loop (--drive speed; default stiff_pi)",
+    )
+    sim.add_argument(
+        "--gain", type=gain_argument, action="append", metavar="NAME=VALUE",
+        help=f"override one gain of the speed loop (repeatable; {', '.join(GAIN_NAMES)})",
     )
     sim.add_argument("--t-end", type=positive_float, required=True, help="duration")
     sim.add_argument("--initial", choices=INITIAL_STATES, default="rest")

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import DrillString, Event, HybridState, OperatingPoint, Trajectory
+from .model import Commands, DrillString, Event, HybridState, Trajectory
 from .model.stepper import DEFAULT_STEP, simulate_pieces
 
 BYTES_PER_VALUE = 8
@@ -122,7 +122,7 @@ class _Record:
 def run_bounded(
     system: DrillString,
     start: HybridState,
-    point: OperatingPoint,
+    point: Commands,
     t_end: float,
     window: float,
     *,
