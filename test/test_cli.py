@@ -103,6 +103,9 @@ def test_equilibria_json_to_stdout() -> None:
     ("args", "key"),
     [
         (["simulate", *FIG3, "--t-end", "20", "--plot", "{tmp}/run.png"], "regime"),
+        (["simulate", "--rig", "land_3000m", "--drive", "speed", "--speed-rad-s", "5",
+          "--wob-n", "50000", "--t-end", "10", "--plot", "{tmp}/speed.png"],
+         "peak_motor_torque_nm"),
         (["equilibria", "--vary", "ups", "--fixed", "175", "--range", "100", "200"], "points"),
         (
             ["bifurcation", "--vary", "eps", "--fixed", "129.42", "--range", "150", "195"],
@@ -115,8 +118,14 @@ def test_equilibria_json_to_stdout() -> None:
              "--transient", "10", "--window", "5", "--plot", "{tmp}/basins.png"],
             "fractions",
         ),
+        (
+            ["controllers", "--rig", "land_3000m", "--speeds-rpm", "50", "60", "2",
+             "--controllers", "z_torque", "--duration", "10", "--plot", "{tmp}/map.png"],
+            "rows",
+        ),
     ],
-    ids=["simulate", "equilibria", "bifurcation", "region", "basins"],
+    ids=["simulate", "simulate-speed", "equilibria", "bifurcation", "region", "basins",
+         "controllers"],
 )
 def test_json_dash_writes_only_json_to_stdout(args: list[str], key: str, tmp_path: Path) -> None:
     """Summaries, progress and notes go to standard error; stdout parses as one document."""
@@ -139,7 +148,7 @@ def test_region_json_flag_alone_and_to_a_file(tmp_path: Path) -> None:
 
 
 def test_help_documents_the_exit_codes() -> None:
-    for args in ([], ["simulate"], ["region"]):
+    for args in ([], ["simulate"], ["region"], ["controllers"]):
         result = run_cli(*args, "--help")
         assert result.returncode == 0
         assert "exit codes:" in result.stdout
