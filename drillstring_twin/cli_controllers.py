@@ -158,9 +158,9 @@ def register_cli(subparsers: Any, epilog: str) -> None:
     parser = subparsers.add_parser(
         "controllers",
         help="compare the top drive's controllers: the stick-slip map of a rig",
-        description="Simulate each controller from rest at each speed setpoint and WOB on "
-        "the rig, and classify the final window (regime, SSI, mean bit speed, peak motor "
-        "torque).",
+        description="Simulate each controller from rest at each speed setpoint and WOB on\n"
+        "the rig and judge the final window: regime, SSI = (max - min) / (2 mean) of the\n"
+        "bit speed, mean bit speed and peak motor torque. The table marks stick-slip *.",
         epilog=epilog,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -190,7 +190,7 @@ def register_cli(subparsers: Any, epilog: str) -> None:
         help="the final window judged, in s (default a quarter of --duration)",
     )
     parser.add_argument(
-        "--workers", type=positive_int, default=1,
+        "--workers", type=positive_int, default=1, metavar="N",
         help="local processes for the runs (default 1: one after the other here)",
     )
     parser.add_argument(

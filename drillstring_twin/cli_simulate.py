@@ -406,7 +406,7 @@ def register_cli(subparsers: Any, epilog: str) -> None:
     )
     sim.add_argument(
         "--drive", choices=DRIVE_MODES, default="torque",
-        help="torque: a torque command (--ups/--torque-nm, the default); speed: the top "
+        help="torque (default): a torque command, --ups/--torque-nm; speed: the top "
         "drive's speed loop holds --speed-rad-s",
     )
     sim.add_argument(
