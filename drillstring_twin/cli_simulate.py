@@ -135,7 +135,7 @@ def _check_drive_flags(args: argparse.Namespace) -> None:
         )
 
 
-def top_drive(
+def _top_drive(
     controller: str, params: ModelParameters, scale: SIScale, rig: Rig | None,
     gains: list[tuple[str, float]] | None,
 ) -> TopDrive:
@@ -230,7 +230,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
     params, scale, rig = _string(args)
     drive = None
     if args.drive == "speed":
-        drive = top_drive(args.controller or "stiff_pi", params, scale, rig, args.gain)
+        drive = _top_drive(args.controller or "stiff_pi", params, scale, rig, args.gain)
     system = DrillString(params, None if drive is None else drive.speed_loop(scale))
     point = _commands(args, scale)
     t_end = scale.time_from_si(args.t_end) if args.si else args.t_end

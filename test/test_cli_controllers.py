@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -103,3 +104,34 @@ def test_bad_input_exits_2_naming_the_flag(
 def test_the_rig_is_required(capsys: pytest.CaptureFixture[str]) -> None:
     assert cli.main(["controllers"]) == 2
     assert "--rig" in capsys.readouterr().err
+
+
+def test_the_map_has_a_panel_per_wob_and_a_line_per_controller(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    from drillstring_twin import output, plots
+
+    seen: dict[str, Any] = {}
+
+    def record(figure: Any, path: str | Path) -> Path:
+        seen["titles"] = [axis.get_title() for axis in figure.axes]
+        seen["xlabel"] = figure.axes[0].get_xlabel()
+        seen["lines"] = {
+            line.get_label(): list(line.get_xdata())
+            for line in figure.axes[1].get_lines() if not line.get_label().startswith("_")
+        }
+        return output.save_figure(figure, path)
+
+    monkeypatch.setattr(plots, "save_figure", record)
+    code = cli.main([
+        "controllers", "--rig", "land_3000m", "--speeds-rpm", "60", "70", "2", "--quiet",
+        "--controllers", "z_torque", "stiff_pi", "--wob-n", "40000", "60000",
+        "--duration", "10", "--plot", str(tmp_path / "map.png"),
+    ])
+    assert code == 0, capsys.readouterr().err
+    assert seen["titles"] == ["land_3000m, WOB 40 kN", "land_3000m, WOB 60 kN"]
+    assert seen["xlabel"] == "speed setpoint [rpm]"
+    assert seen["lines"] == {
+        "z_torque": pytest.approx([60.0, 70.0]), "stiff_pi": pytest.approx([60.0, 70.0])
+    }
+    assert (tmp_path / "map.png").read_bytes().startswith(PNG_MAGIC)
