@@ -42,6 +42,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 from rclpy.utilities import try_shutdown
 from std_msgs.msg import String
@@ -475,8 +476,14 @@ class Recorder(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Console script ``recorder``: record until SIGINT or SIGTERM, then close the bag."""
-    rclpy.init(args=args)
+    """Console script ``recorder``: record until SIGINT or SIGTERM, then close the bag.
+
+    The recorder handles the two signals itself instead of rclpy, so that the ROS context
+    stays valid until the bag is closed and the nodes are destroyed: with rclpy's handler the
+    context was already shut down while the node still logged through it, and rcl's /rosout
+    handler complained ("publisher's context is invalid").
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     logger = rclpy.logging.get_logger(RECORDER_NODE_NAME)
     try:
         try:
@@ -493,16 +500,25 @@ def main(args: list[str] | None = None) -> int:
         executor.add_node(recorder)
         if not recorder.drains_queues:
             executor.add_node(recorder.receiver_node)
+        stop_requested: list[int] = []
+
+        def request_stop(signum: int, _frame: object) -> None:
+            stop_requested.append(signum)
+            # a second signal while the bag closes must not cut it short
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+        signal.signal(signal.SIGINT, request_stop)
+        signal.signal(signal.SIGTERM, request_stop)
         status = 0
         try:
-            spin_until_shutdown(executor, recorder)
+            spin_until_shutdown(executor, recorder, done=lambda: bool(stop_requested))
         except RecorderError as error:
             logger.error(str(error))
             status = 1
         except Exception as error:  # keep what was recorded: close the bag below
             logger.error(f"recorder failed: {error!r}")
             status = 1
-        # A second Ctrl-C must not cut the bag short while it is being closed.
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         try:
@@ -515,9 +531,6 @@ def main(args: list[str] | None = None) -> int:
         executor.shutdown(timeout_sec=1.0)
         recorder.destroy_node()
         if report:
-            # Not through rcl logging: after SIGINT/SIGTERM the context is shut down, and
-            # while the node's destruction is still pending (a busy executor) rcl's /rosout
-            # handler would fail ("publisher's context is invalid").
             print(f"[INFO] [{RECORDER_NODE_NAME}]: {report}", file=sys.stderr, flush=True)
         return status
     finally:
