@@ -8,18 +8,20 @@ import math
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
 import yaml
+from ros_harness import RosHarness
 
 from drillstring_twin.bags.info import bag_info
 from drillstring_twin.model import DrillString, ModelParameters, SIScale, equilibrium_branch
-from drillstring_twin.nodes.scenario import (
+from drillstring_twin.nodes.scenario import format_summary, regime_visits
+from drillstring_twin.nodes.scenario_profile import (
     Breakpoints,
     ProfileError,
     ScenarioProfile,
-    format_summary,
-    regime_visits,
     resolve_profile,
 )
 
@@ -68,7 +70,10 @@ def _profile(**changes: object) -> dict[str, object]:
     ("changes", "reason"),
     [
         ({"speed": 3}, "unknown profile keys"),
-        ({"commands": {"wob_n": [[0.0, 1.0]]}}, "exactly surface_torque_nm and wob_n"),
+        ({"commands": {"wob_n": [[0.0, 1.0]]}}, "either surface_torque_nm or surface_speed_rad_s"),
+        ({"commands": {"surface_torque_nm": [[0.0, 1.0]]}}, "must give wob_n"),
+        ({"commands": {"surface_torque_nm": [[0.0, 1.0]], "wob_n": [[0.0, 1.0]],
+                       "rpm": [[0.0, 1.0]]}}, "unknown commands rpm"),
         ({"commands": {"surface_torque_nm": [[0.0, 1.0]], "wob_n": [[0.0, -1.0]]}},
          "negative"),
         ({"duration_s": 0.0}, "must be > 0"),
@@ -185,7 +190,8 @@ def test_main_job_sets_its_rates_and_lets_the_profile_and_user_override() -> Non
 
 def test_default_profile_sweeps_through_the_multistable_window(repo_root: Path) -> None:
     profile = ScenarioProfile.load(repo_root / "config" / "scenarios" / "default.yaml")
-    torque = set(profile.surface_torque_nm.values)
+    assert profile.drive_command == "surface_torque_nm" and profile.drive_mode == "torque"
+    torque = set(profile.drive.values)
     assert len(torque) == 1
     ups = SCALE.torque_from_si(torque.pop())
     system = DrillString(ModelParameters(n_pipes=int(profile.simulator["n_pipes"])))
@@ -267,3 +273,312 @@ def test_main_job_runs_simulator_and_scenario(tmp_path: Path, ros_domain_id: int
     assert sticking["wob_n_start"] == pytest.approx(SCALE.wob_to_si(190.0))
     assert "Final regime: bit_sticking" in result.stdout
     assert "running from t = 0.000 s" in result.stdout  # it started paused, then resumed
+
+
+# -- speed-driven profiles and timed parameter changes ------------------------------------
+
+
+def _speed_profile(**changes: object) -> dict[str, object]:
+    data: dict[str, object] = {
+        "name": "s",
+        "commands": {"surface_speed_rad_s": [[0.0, 5.236]], "wob_n": [[0.0, 5.0e4]]},
+        "parameters": [{"time_s": 2.0, "set": {"top_drive_controller": "soft_torque"}}],
+        "duration_s": 10.0,
+    }
+    data.update(changes)
+    return data
+
+
+def test_a_speed_profile_commands_the_surface_speed() -> None:
+    profile = ScenarioProfile.from_mapping(
+        _speed_profile(commands={"surface_speed_rad_s": [[0.0, 0.0], [4.0, 8.0]],
+                                 "wob_n": [[0.0, 5.0e4]]})
+    )
+    assert (profile.drive_mode, profile.drive_command) == ("speed", "surface_speed_rad_s")
+    assert profile.commands_at(1.0) == pytest.approx((2.0, 5.0e4))
+    [change] = profile.parameter_changes
+    assert (change.time_s, change.values) == (2.0, {"top_drive_controller": "soft_torque"})
+    visits = regime_visits(profile, [(0.0, "transient"), (2.0, "stick_slip")], end_s=4.0)
+    assert (visits[1].surface_speed_rad_s_start, visits[1].surface_speed_rad_s_end) == (4.0, 8.0)
+    assert visits[1].surface_torque_nm_start is None
+    assert "speed  4.000 ->  8.000 rad/s" in format_summary(profile, visits, wall_s=1.0)
+
+
+_SPEED = "commands.surface_speed_rad_s"
+
+
+@pytest.mark.parametrize(
+    ("changes", "field", "reason"),
+    [
+        ({"commands": {"surface_speed_rad_s": [[0.0, -1.0]], "wob_n": [[0.0, 1.0]]}},
+         f"{_SPEED}[0].value", "must not be negative"),
+        ({"commands": {"surface_speed_rad_s": [[0.0, math.inf]], "wob_n": [[0.0, 1.0]]}},
+         f"{_SPEED}[0].value", "finite"),
+        ({"commands": {"surface_speed_rad_s": [[0.0, "50 rpm"]], "wob_n": [[0.0, 1.0]]}},
+         f"{_SPEED}[0].value", "must be a number"),
+        ({"commands": {"surface_speed_rad_s": 5.0, "wob_n": [[0.0, 1.0]]}},
+         _SPEED, "non-empty list"),
+        ({"commands": {"surface_speed_rad_s": [[0.0, 1.0]], "surface_torque_nm": [[0.0, 1.0]],
+                       "wob_n": [[0.0, 1.0]]}}, "commands", "both surface_torque_nm and"),
+        ({"parameters": {"time_s": 1.0}}, "parameters", "must be a list"),
+        ({"parameters": [{"time_s": 1.0}]}, "parameters[0]", "exactly time_s and set"),
+        ({"parameters": [{"time_s": 1.0, "set": {"a": 1}, "when": 2}]}, "parameters[0]",
+         "exactly time_s and set"),
+        ({"parameters": [{"time_s": "soon", "set": {"a": 1}}]}, "parameters[0].time_s",
+         "must be a number"),
+        ({"parameters": [{"time_s": -1.0, "set": {"a": 1}}]}, "parameters[0].time_s",
+         "must be >= 0 and before the end"),
+        ({"parameters": [{"time_s": 10.0, "set": {"a": 1}}]}, "parameters[0].time_s",
+         "before the end of the profile (10)"),
+        ({"parameters": [{"time_s": 3.0, "set": {"a": 1}}, {"time_s": 3.0, "set": {"b": 1}}]},
+         "parameters[1].time_s", "later than the entry before"),
+        ({"parameters": [{"time_s": 3.0, "set": {"a": 1}}, {"time_s": 2.0, "set": {"b": 1}}]},
+         "parameters[1].time_s", "later than the entry before"),
+        ({"parameters": [{"time_s": 1.0, "set": {}}]}, "parameters[0].set",
+         "at least one parameter"),
+        ({"parameters": [{"time_s": 1.0, "set": "soft_torque"}]}, "parameters[0].set",
+         "must map parameter names"),
+        ({"parameters": [{"time_s": 1.0, "set": {"gains": [1, 2]}}]},
+         "parameters[0].set.gains", "scalar values"),
+        ({"parameters": [{"time_s": 1.0, "set": {"kp": math.nan}}]},
+         "parameters[0].set.kp", "finite"),
+        ({"simulator": {"real_time_factor": math.inf}}, "simulator.real_time_factor", "finite"),
+    ],
+)
+def test_a_bad_speed_command_or_parameter_change_is_refused_by_name(
+    changes: dict[str, object], field: str, reason: str
+) -> None:
+    with pytest.raises(ProfileError) as caught:
+        ScenarioProfile.from_mapping(_speed_profile(**changes))
+    assert caught.value.field == field
+    assert reason in caught.value.reason
+
+
+def _play_through_the_model(profile: ScenarioProfile, dt_s: float = 0.1) -> np.ndarray:
+    """(time s, bit speed rpm) of the profile played on the model of its rig, switching the
+    top drive's controller at the profile's parameter changes (as the simulator would)."""
+    from drillstring_twin.model import HybridState, SpeedPoint, Stepper, initial_state, load_rig
+    from drillstring_twin.nodes.resources import config_file
+
+    rig = load_rig(config_file("rigs", f"{profile.simulator['rig']}.yaml"))
+    scale = rig.si_scale()
+    switches = {c.time_s: str(c.values["top_drive_controller"]) for c in profile.parameter_changes}
+
+    def loop(controller: str) -> Any:
+        return rig.design_top_drive(controller).speed_loop(scale)
+
+    def point(t: float) -> SpeedPoint:
+        speed, wob = profile.commands_at(t)
+        return SpeedPoint(scale.speed_from_si(speed), scale.wob_from_si(wob))
+
+    first = str(profile.simulator["top_drive_controller"])
+    system = DrillString(rig.model_parameters(), loop(first))
+    stepper = Stepper(system, initial_state(system, point(0.0), "rest"))
+    rows = []
+    for k in range(round(profile.duration_s / dt_s)):
+        t = round(k * dt_s, 9)
+        if t in switches:
+            system, y = stepper.system.switch_loop(stepper.state.y, loop(switches[t]))
+            stepper = Stepper(system, HybridState(y, stepper.state.mode, stepper.state.time))
+        stepper.advance(scale.time_from_si(dt_s), point(t))
+        bit = scale.speed_to_si(float(system.bit_speed(stepper.state.y)))
+        rows.append((t + dt_s, bit * 60.0 / (2.0 * math.pi)))
+    return np.array(rows)
+
+
+def test_the_soft_torque_demo_loads_and_does_what_its_comments_say(repo_root: Path) -> None:
+    from drillstring_twin.model import CONTROLLERS
+
+    profile = ScenarioProfile.load(resolve_profile("soft_torque_demo"))
+    assert profile.drive_mode == "speed"
+    assert profile.simulator == {
+        "drive_mode": "speed", "rig": "land_3000m", "top_drive_controller": "stiff_pi"
+    }
+    assert [(c.time_s, c.values) for c in profile.parameter_changes] == [
+        (150.0, {"top_drive_controller": "soft_torque"}),
+        (300.0, {"top_drive_controller": "z_torque"}),
+    ]
+    assert {str(c.values["top_drive_controller"]) for c in profile.parameter_changes} < set(
+        CONTROLLERS
+    )
+    assert profile.commands_at(100.0) == pytest.approx((50.0 * 2.0 * math.pi / 60.0, 5.0e4),
+                                                       rel=1e-4)
+    rows = _play_through_the_model(profile)
+    t, rpm = rows[:, 0], rows[:, 1]
+
+    def swing(start: float, end: float) -> float:
+        stretch = rpm[(t > start) & (t <= end)]
+        return float(stretch.max() - stretch.min())
+
+    def stuck(start: float, end: float) -> bool:
+        return bool(np.any(rpm[(t > start) & (t <= end)] < 1e-6))
+
+    assert swing(60.0, 150.0) == pytest.approx(118.0, abs=1.0)  # stiff_pi: stick-slip
+    assert stuck(60.0, 150.0)
+    assert not stuck(160.0, 300.0) and swing(200.0, 300.0) < 1.0  # soft_torque: rotation
+    assert stuck(300.0, 333.0)  # the connection stops the bit
+    assert not stuck(335.0, 450.0) and swing(360.0, 450.0) < 2.0  # z_torque restarts it
+
+
+def test_the_main_job_refuses_a_speed_profile(capsys: pytest.CaptureFixture[str]) -> None:
+    from drillstring_twin.nodes.main_job import main as main_job
+
+    assert main_job(["--scenario", "soft_torque_demo", "--bag", ""]) == 2
+    assert "runs torque-driven profiles only" in capsys.readouterr().err
+
+
+# -- the node against a fake simulator on a controlled clock ------------------------------
+
+
+class FakeSimulator:
+    """A node named like the simulator: it takes the speed and WOB commands, publishes a
+    regime, and offers rclpy's parameter services on ``top_drive_controller`` (refusing
+    names it does not know), recording the simulated time of every change request."""
+
+    def __init__(self, harness: RosHarness, now: list[float]) -> None:
+        from rcl_interfaces.msg import SetParametersResult
+        from rclpy.node import Node
+        from std_msgs.msg import Float64, String
+
+        from drillstring_twin.model import CONTROLLERS
+        from drillstring_twin.nodes.interface import (
+            COMMAND_QOS,
+            LATCHED_QOS,
+            REGIME_TOPIC,
+            SIMULATOR_NODE_NAME,
+            SURFACE_SPEED_TOPIC,
+            WOB_TOPIC,
+        )
+
+        self.node = Node(SIMULATOR_NODE_NAME, context=harness.context)
+        self.node.declare_parameter("drive_mode", "speed")
+        self.node.declare_parameter("rig", "paper")
+        self.node.declare_parameter("top_drive_controller", "stiff_pi")
+        self.requests: list[tuple[float, str, object]] = []
+        self.speeds: list[float] = []
+        self.wobs: list[float] = []
+
+        def check(parameters: list[Any]) -> Any:
+            for parameter in parameters:
+                self.requests.append((now[0], parameter.name, parameter.value))
+                if parameter.value not in CONTROLLERS:
+                    return SetParametersResult(
+                        successful=False, reason=f"{parameter.name} must be one of "
+                        f"{', '.join(CONTROLLERS)}; got {parameter.value!r}"
+                    )
+            return SetParametersResult(successful=True)
+
+        self.node.add_on_set_parameters_callback(check)
+        self.node.create_subscription(
+            Float64, SURFACE_SPEED_TOPIC, lambda m: self.speeds.append(m.data), COMMAND_QOS
+        )
+        self.node.create_subscription(
+            Float64, WOB_TOPIC, lambda m: self.wobs.append(m.data), COMMAND_QOS
+        )
+        regime = self.node.create_publisher(String, REGIME_TOPIC, LATCHED_QOS)
+        regime.publish(String(data="stick_slip"))
+        harness.executor.add_node(self.node)
+
+
+def test_the_scenario_node_commands_speed_and_changes_parameters_on_simulated_time(
+    tmp_path: Path, ros_domain_id: int
+) -> None:
+    """Speed commands at each tick of the simulated clock; the parameter changes reach the
+    (fake) simulator at their simulated times; the refused one is reported, exit code 1."""
+    from builtin_interfaces.msg import Time
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+
+    from drillstring_twin.nodes.interface import CLOCK_QOS, SURFACE_TORQUE_TOPIC
+    from drillstring_twin.nodes.scenario import ScenarioNode
+
+    profile = tmp_path / "switches.yaml"
+    profile.write_text(yaml.safe_dump({
+        "simulator": {"drive_mode": "speed", "rig": "land_3000m", "n_pipes": 4},
+        "commands": {"surface_speed_rad_s": [[0.0, 0.0], [3.0, 3.0]], "wob_n": [[0.0, 1.0e4]]},
+        "parameters": [
+            {"time_s": 1.0, "set": {"top_drive_controller": "soft_torque"}},
+            {"time_s": 2.0, "set": {"top_drive_controller": "bang_bang"}},
+        ],
+        "duration_s": 3.0,
+    }))
+    summary = tmp_path / "summary.json"
+    harness = RosHarness(ros_domain_id)
+    now = [0.0]  # the simulated time the test has published on /clock
+    try:
+        simulator = FakeSimulator(harness, now)
+        clock = harness.probe.create_publisher(Clock, "/clock", CLOCK_QOS)
+        node = ScenarioNode(context=harness.context, parameter_overrides=[
+            Parameter("use_sim_time", value=True),
+            Parameter("profile", value=str(profile)),
+            Parameter("command_rate_hz", value=10.0),
+            Parameter("simulator_pause_service", value=""),
+            Parameter("summary_json", value=str(summary)),
+        ])
+        harness.executor.add_node(node)
+
+        def settled() -> bool:
+            answered = node.simulator_parameters.waiting == 0
+            return answered and bool(simulator.speeds) and simulator.speeds[-1] >= now[0] - 1e-9
+
+        clock.publish(Clock(clock=Time(sec=0, nanosec=0)))
+        harness.spin_until(settled)  # the scenario started: the commands at time 0
+        for step in range(1, 31):  # 0.1 s of simulated time per step, one command tick each
+            now[0] = step / 10.0
+            clock.publish(Clock(clock=Time(sec=step // 10, nanosec=step % 10 * 100_000_000)))
+            harness.spin_until(lambda: settled() or node.finished)
+        # the commands at the end (3 s) are published as the node finishes
+        harness.spin_until(lambda: node.finished and len(simulator.wobs) == 31)
+
+        assert simulator.speeds == pytest.approx([k / 10.0 for k in range(31)])
+        assert set(simulator.wobs) == {1.0e4} and len(simulator.wobs) == 31
+        assert harness.probe.count_publishers(SURFACE_TORQUE_TOPIC) == 0
+        assert simulator.requests == [
+            (1.0, "top_drive_controller", "soft_torque"),
+            (2.0, "top_drive_controller", "bang_bang"),
+        ]
+        assert simulator.node.get_parameter("top_drive_controller").value == "soft_torque"
+        applied, refused = node.simulator_parameters.outcomes
+        assert (applied.status, applied.sent_s) == ("applied", pytest.approx(1.0))
+        assert (refused.status, refused.sent_s) == ("refused", pytest.approx(2.0))
+        assert "must be one of stiff_pi, soft_torque, z_torque; got 'bang_bang'" in refused.reason
+        assert sorted(node.simulator_parameters.differences) == [
+            "drillstring_simulator has no parameter n_pipes (profile: 4)",
+            "drillstring_simulator has rig = 'paper', the profile 'land_3000m'",
+        ]
+        assert node.exit_code == 1
+        assert "Parameter changes of the simulator" in node.summary
+        assert "1 applied, 1 refused" in node.summary
+        assert "Warning: drillstring_simulator has rig = 'paper'" in node.summary
+        assert "Final regime: stick_slip" in node.summary
+        record = json.loads(summary.read_text())
+        assert record["drive_mode"] == "speed" and record["exit_code"] == 1
+        assert record["parameter_change_counts"] == {"applied": 1, "refused": 1, "unanswered": 0}
+        assert [c["status"] for c in record["parameter_changes"]] == ["applied", "refused"]
+        assert record["regimes"][0]["surface_speed_rad_s_start"] == 0.0
+        assert record["regimes"][0]["surface_torque_nm_start"] is None
+    finally:
+        harness.shutdown()
+
+
+def test_a_change_without_the_simulators_service_is_refused(ros_domain_id: int) -> None:
+    from drillstring_twin.nodes.scenario_parameters import SimulatorParameters
+    from drillstring_twin.nodes.scenario_profile import ParameterChange
+
+    harness = RosHarness(ros_domain_id)
+    try:
+        parameters = SimulatorParameters(
+            harness.probe, "no_simulator", [ParameterChange(1.0, {"top_drive_controller": "z"})],
+            {},
+        )
+        assert not parameters.ready()
+        parameters.apply_due(0.5)
+        assert parameters.outcomes == []  # not due yet
+        parameters.apply_due(1.2)
+        parameters.apply_due(1.3)  # sent once only
+        [outcome] = parameters.outcomes
+        assert (outcome.status, outcome.sent_s) == ("refused", 1.2)
+        assert outcome.reason == "no service no_simulator/set_parameters"
+        assert parameters.counts() == {"applied": 0, "refused": 1, "unanswered": 0}
+    finally:
+        harness.shutdown()

@@ -14,6 +14,7 @@ from rclpy.qos import (
 )
 
 SURFACE_TORQUE_TOPIC = "cmd/surface_torque"
+SURFACE_SPEED_TOPIC = "cmd/surface_speed"
 WOB_TOPIC = "cmd/wob"
 JOINT_STATES_TOPIC = "joint_states"
 BIT_TORQUE_TOPIC = "bit_torque"

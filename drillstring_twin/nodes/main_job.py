@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import IO
 
 from .resources import config_file
-from .scenario import ProfileError, ScenarioProfile, resolve_profile
+from .scenario_profile import ProfileError, ScenarioProfile, resolve_profile
 
 STOP_TIMEOUT_S = 15.0
 """Wall seconds a process gets to exit after SIGINT before it is terminated."""
@@ -292,6 +292,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         profile = ScenarioProfile.load(path)
     except ProfileError as error:
         print(f"main job: {error}", file=sys.stderr)
+        return 2
+    if profile.drive_mode != "torque":
+        print(
+            f"main job: {path}: the profile commands the surface speed; the main job runs "
+            "torque-driven profiles only (its advisor and recorder follow "
+            "cmd/surface_torque): start the simulator and the scenario node yourself, as the "
+            "profile's comments say",
+            file=sys.stderr,
+        )
         return 2
     if options.real_time_factor is not None:
         rtf = options.real_time_factor

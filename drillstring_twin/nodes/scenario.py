@@ -1,13 +1,17 @@
 """The scenario node: plays a command profile to the simulator and reports the regimes.
 
-A profile (``config/scenarios/*.yaml``) gives the surface torque and the weight on bit as
-piecewise-linear functions of simulated time (SI units; a breakpoint time given twice is a
-step). The node (``drillstring_scenario``) waits until the simulator's command topics are
-matched, publishes the commands at time 0, resumes the simulator if it started paused
-(``~/pause`` false), then publishes ``cmd/surface_torque`` and ``cmd/wob`` at
-``command_rate_hz`` on its clock: simulated time with ``use_sim_time`` (following
-``/clock``), its own wall clock otherwise. It listens to ``regime`` and, when the profile
-ends, prints which regimes the twin passed through and when, and exits.
+A profile (``config/scenarios/*.yaml``, read by :mod:`.scenario_profile`) gives the weight
+on bit and either the surface torque or the surface speed setpoint as piecewise-linear
+functions of simulated time, and may change simulator parameters live at given times.
+The node (``drillstring_scenario``) waits until the simulator's command topics are
+matched (and its parameter services, when the profile needs them), publishes the commands
+at time 0, resumes the simulator if it started paused (``~/pause`` false), then publishes
+``cmd/wob`` and ``cmd/surface_torque`` or ``cmd/surface_speed`` at ``command_rate_hz`` on
+its clock: simulated time with ``use_sim_time`` (following ``/clock``), its own wall clock
+otherwise. A timed parameter change is sent (``<simulator>/set_parameters``, without
+waiting) at the first command tick at or after its time. The node listens to ``regime``
+and, when the profile ends, prints which regimes the twin passed through and when, and
+what became of the parameter changes, and exits.
 """
 
 from __future__ import annotations
@@ -16,13 +20,10 @@ import math
 import sys
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
+from dataclasses import asdict, dataclass
 from typing import Any
 
-import numpy as np
 import rclpy
-import yaml
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
@@ -45,197 +46,40 @@ from .interface import (
     REGIME_TOPIC,
     SCENARIO_NODE_NAME,
     SIMULATOR_NODE_NAME,
+    SURFACE_SPEED_TOPIC,
     SURFACE_TORQUE_TOPIC,
     WOB_TOPIC,
 )
 from .parameter_spec import Apply, ParameterSpec, ParameterValue
 from .parameters import ParameterGate
-from .resources import config_file
 from .runtime import spin_until_shutdown
+from .scenario_parameters import (
+    APPLIED,
+    REFUSED,
+    UNANSWERED,
+    ParameterOutcome,
+    SimulatorParameters,
+)
+from .scenario_profile import ProfileError, ScenarioProfile, resolve_profile
 
-SimulatorValue = bool | int | float | str
-PROFILE_KEYS = ("name", "description", "simulator", "commands", "duration_s")
-"""The keys of a profile file (``commands`` is required)."""
-
-
-class ProfileError(ValueError):
-    """A scenario profile is missing, unreadable, damaged or inconsistent.
-
-    The one error the profile reader raises (:meth:`ScenarioProfile.load`,
-    :meth:`ScenarioProfile.from_mapping`, :meth:`Breakpoints.parse`,
-    :func:`resolve_profile`). ``path`` is the file (None for data not read from a file),
-    ``field`` the offending entry, e.g. ``commands.wob_n[2].time`` (None when the file as
-    a whole is bad: unreadable, not YAML, not a mapping), ``reason`` what is wrong; the
-    message is ``path: field: reason``.
-    """
-
-    def __init__(self, reason: str, field: str | None = None, path: Path | None = None):
-        self.reason = reason
-        self.field = field
-        self.path = path
-        super().__init__(": ".join(str(p) for p in (path, field, reason) if p is not None))
-
-    def in_file(self, path: Path) -> ProfileError:
-        """The same error, attributed to the file ``path``."""
-        return ProfileError(self.reason, self.field, path)
-
-
-def _real(field: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ProfileError(f"must be a number, got {value!r}", field)
-    try:
-        real = float(value)
-    except OverflowError:
-        raise ProfileError(f"must be finite, got {value!r}", field) from None
-    if not math.isfinite(real):
-        raise ProfileError(f"must be finite, got {real}", field)
-    return real
-
-
-@dataclass(frozen=True)
-class Breakpoints:
-    """A piecewise-linear function of time; a time given twice is a step at that time."""
-
-    times: tuple[float, ...]
-    values: tuple[float, ...]
-
-    @classmethod
-    def parse(cls, name: str, raw: Any) -> Breakpoints:
-        """Read ``[[time, value], ...]``: times from 0, non-decreasing, each at most twice.
-        ``name`` is the field (e.g. ``commands.wob_n``) that errors name."""
-        if not isinstance(raw, list) or not raw:
-            raise ProfileError("must be a non-empty list of [time_s, value] pairs", name)
-        times, values = [], []
-        for index, pair in enumerate(raw):
-            if not isinstance(pair, list) or len(pair) != 2:
-                raise ProfileError(
-                    f"must be a [time_s, value] pair, got {pair!r}", f"{name}[{index}]"
-                )
-            times.append(_real(f"{name}[{index}].time", pair[0]))
-            values.append(_real(f"{name}[{index}].value", pair[1]))
-        if times[0] != 0.0:
-            raise ProfileError(f"must start at time 0, not {times[0]:g}", f"{name}[0].time")
-        for index in range(1, len(times)):
-            where = f"{name}[{index}].time"
-            if times[index] < times[index - 1]:
-                raise ProfileError("times must not decrease", where)
-            if index >= 2 and times[index] == times[index - 2]:
-                raise ProfileError(f"time {times[index]:g} appears more than twice", where)
-        return cls(tuple(times), tuple(values))
-
-    def value_at(self, t: float) -> float:
-        """The value at time ``t`` (held before the first and after the last breakpoint)."""
-        index = int(np.searchsorted(self.times, t, side="right"))
-        if index == 0:
-            return self.values[0]
-        if index == len(self.times):
-            return self.values[-1]
-        t0, t1 = self.times[index - 1], self.times[index]
-        v0, v1 = self.values[index - 1], self.values[index]
-        return v0 + (v1 - v0) * (t - t0) / (t1 - t0)
-
-
-@dataclass(frozen=True)
-class ScenarioProfile:
-    """A scenario: command profiles, its duration and optional simulator parameters."""
-
-    name: str
-    description: str
-    duration_s: float
-    surface_torque_nm: Breakpoints
-    wob_n: Breakpoints
-    simulator: dict[str, SimulatorValue] = field(default_factory=dict)
-
-    @classmethod
-    def from_mapping(cls, data: Any, default_name: str = "scenario") -> ScenarioProfile:
-        """Validate the content of a profile file (ProfileError names the field)."""
-        if not isinstance(data, Mapping):
-            raise ProfileError(
-                f"a profile must be a mapping (name, commands, duration_s), got "
-                f"{type(data).__name__}"
-            )
-        unknown = set(map(str, data)) - set(PROFILE_KEYS)
-        if unknown:
-            raise ProfileError(f"unknown profile keys: {', '.join(sorted(unknown))}")
-        commands = data.get("commands")
-        if not isinstance(commands, Mapping) or set(commands) != {"surface_torque_nm", "wob_n"}:
-            raise ProfileError("must give exactly surface_torque_nm and wob_n", "commands")
-        torque = Breakpoints.parse(
-            "commands.surface_torque_nm", commands["surface_torque_nm"]
-        )
-        wob = Breakpoints.parse("commands.wob_n", commands["wob_n"])
-        if min(wob.values) < 0.0:
-            index = min(range(len(wob.values)), key=lambda k: wob.values[k])
-            raise ProfileError("must not be negative", f"commands.wob_n[{index}].value")
-        last = max(torque.times[-1], wob.times[-1])
-        duration = _real("duration_s", data.get("duration_s", last))
-        if duration <= 0.0 or duration < last:
-            raise ProfileError(
-                f"{duration:g} must be > 0 and cover every breakpoint ({last:g})", "duration_s"
-            )
-        simulator = data.get("simulator", {}) or {}
-        if not isinstance(simulator, Mapping):
-            raise ProfileError("must map parameter names to scalar values", "simulator")
-        for key, value in simulator.items():
-            if not isinstance(key, str) or not isinstance(value, (bool, int, float, str)):
-                raise ProfileError(
-                    f"must map parameter names to scalar values, got {value!r}",
-                    f"simulator.{key}",
-                )
-        for key in ("name", "description"):
-            if key in data and not isinstance(data[key], (str, int, float)):
-                raise ProfileError(f"must be text, got {data[key]!r}", key)
-        return cls(
-            name=str(data.get("name", default_name)),
-            description=str(data.get("description", "")),
-            duration_s=duration,
-            surface_torque_nm=torque,
-            wob_n=wob,
-            simulator=dict(simulator),
-        )
-
-    @classmethod
-    def load(cls, path: Path) -> ScenarioProfile:
-        """Read and validate a profile file; ProfileError (with the file, and the field
-        when one is at fault) for a missing, unreadable, damaged or inconsistent file."""
-        try:
-            data = yaml.safe_load(path.read_text(encoding="utf-8"))
-        except (OSError, ValueError, yaml.YAMLError, RecursionError) as error:
-            # ValueError: not UTF-8, or an integer of more digits than Python converts
-            reason = " ".join(str(error).split()) or type(error).__name__
-            raise ProfileError(f"cannot read the profile: {reason}", path=path) from error
-        try:
-            return cls.from_mapping(data, default_name=path.stem)
-        except ProfileError as error:
-            raise error.in_file(path) from error
-
-    def commands_at(self, t: float) -> tuple[float, float]:
-        """(surface torque in N m, WOB in N) at profile time ``t``."""
-        return self.surface_torque_nm.value_at(t), self.wob_n.value_at(t)
-
-
-def resolve_profile(name_or_path: str) -> Path:
-    """A profile path: an existing file, else ``config/scenarios/<name>.yaml``."""
-    path = Path(name_or_path)
-    if path.is_file():
-        return path
-    packaged = config_file("scenarios", f"{name_or_path}.yaml")
-    if packaged.is_file():
-        return packaged
-    raise ProfileError(f"no profile {name_or_path!r} (not a file, not {packaged})", path=path)
+DRIVE_TOPICS = {"torque": SURFACE_TORQUE_TOPIC, "speed": SURFACE_SPEED_TOPIC}
+"""The command topic of each drive mode."""
 
 
 @dataclass(frozen=True)
 class RegimeVisit:
-    """One stay in a regime, in profile time, with the commands at its start and end."""
+    """One stay in a regime, in profile time, with the commands at its start and end (the
+    drive command of the other drive mode is None)."""
 
     regime: str
     start_s: float
     end_s: float
     wob_n_start: float
     wob_n_end: float
-    surface_torque_nm_start: float
-    surface_torque_nm_end: float
+    surface_torque_nm_start: float | None
+    surface_torque_nm_end: float | None
+    surface_speed_rad_s_start: float | None = None
+    surface_speed_rad_s_end: float | None = None
 
 
 def regime_visits(
@@ -246,24 +90,64 @@ def regime_visits(
     for when, regime in changes:
         if not merged or merged[-1][1] != regime:
             merged.append((max(0.0, when), regime))
+    speed = profile.drive_mode == "speed"
     visits = []
     for index, (start, regime) in enumerate(merged):
         end = merged[index + 1][0] if index + 1 < len(merged) else end_s
-        torque0, wob0 = profile.commands_at(start)
-        torque1, wob1 = profile.commands_at(end)
-        visits.append(RegimeVisit(regime, start, end, wob0, wob1, torque0, torque1))
+        drive0, wob0 = profile.commands_at(start)
+        drive1, wob1 = profile.commands_at(end)
+        drives = (None, None, drive0, drive1) if speed else (drive0, drive1, None, None)
+        visits.append(RegimeVisit(regime, start, end, wob0, wob1, *drives))
     return visits
 
 
+def _drive_text(visit: RegimeVisit) -> str:
+    if visit.surface_speed_rad_s_start is not None and visit.surface_speed_rad_s_end is not None:
+        return (
+            f"speed {visit.surface_speed_rad_s_start:6.3f} -> "
+            f"{visit.surface_speed_rad_s_end:6.3f} rad/s"
+        )
+    return f"torque {visit.surface_torque_nm_start:7.1f} -> {visit.surface_torque_nm_end:7.1f} N m"
+
+
+def _parameter_lines(outcomes: Sequence[ParameterOutcome]) -> list[str]:
+    if not outcomes:
+        return []
+    settled: dict[str, int] = {}
+    for outcome in outcomes:
+        settled[outcome.status] = settled.get(outcome.status, 0) + 1
+    lines = [
+        "Parameter changes of the simulator (profile seconds; sent at the first command "
+        "tick at or after their time): "
+        + ", ".join(f"{count} {status}" for status, count in settled.items())
+    ]
+    for outcome in outcomes:
+        verdict = outcome.status if outcome.status == APPLIED else (
+            f"{outcome.status}: {outcome.reason}"
+        )
+        lines.append(
+            f"  {outcome.time_s:8.1f} s (sent {outcome.sent_s:8.2f} s)  "
+            f"{outcome.name} = {outcome.value!r}  {verdict}"
+        )
+    return lines
+
+
 def format_summary(
-    profile: ScenarioProfile, visits: Sequence[RegimeVisit], wall_s: float
+    profile: ScenarioProfile,
+    visits: Sequence[RegimeVisit],
+    wall_s: float,
+    outcomes: Sequence[ParameterOutcome] = (),
+    differences: Sequence[str] = (),
 ) -> str:
-    """The human-readable report printed at the end of a scenario."""
+    """The human-readable report printed at the end of a scenario: the regimes, the
+    parameter changes and how the simulator differs from the profile's settings."""
     rtf = profile.duration_s / wall_s if wall_s > 0 else math.nan
     lines = [
         f"Scenario '{profile.name}': {profile.duration_s:g} s simulated in {wall_s:.1f} s "
         f"(real-time factor {rtf:.3g})",
     ]
+    lines += [f"Warning: {difference}" for difference in differences]
+    lines += _parameter_lines(outcomes)
     if not visits:
         lines.append("No regime was reported (is the simulator running and publishing?).")
         return "\n".join(lines)
@@ -275,8 +159,7 @@ def format_summary(
         lines.append(
             f"  {visit.start_s:8.1f} s - {visit.end_s:8.1f} s  {visit.regime:<18s} "
             f"WOB {visit.wob_n_start / 1e3:6.2f} -> {visit.wob_n_end / 1e3:6.2f} kN, "
-            f"torque {visit.surface_torque_nm_start:7.1f} -> "
-            f"{visit.surface_torque_nm_end:7.1f} N m"
+            + _drive_text(visit)
         )
     totals: dict[str, float] = {}
     for visit in visits:
@@ -299,6 +182,11 @@ SCENARIO_SPECS: dict[str, ParameterSpec] = {
         ParameterSpec(
             "command_rate_hz", 10.0, "Hz of the node's clock", "command publishing rate",
             0.1, 1000.0, apply=Apply.START_UP,
+        ),
+        ParameterSpec(
+            "simulator_node", SIMULATOR_NODE_NAME, "node name",
+            "the simulator node whose parameter services the profile's parameter changes "
+            "and simulator section use", apply=Apply.START_UP,
         ),
         ParameterSpec(
             "simulator_pause_service", f"{SIMULATOR_NODE_NAME}/pause", "-",
@@ -358,12 +246,18 @@ class ScenarioNode(Node):
         self._min_command_subscribers = int(values["min_command_subscribers"])
         self._min_state_subscribers = int(values["min_state_subscribers"])
 
-        self._torque_pub = self.create_publisher(Float64, SURFACE_TORQUE_TOPIC, COMMAND_QOS)
+        drive_topic = DRIVE_TOPICS[self.profile.drive_mode]
+        self._drive_pub = self.create_publisher(Float64, drive_topic, COMMAND_QOS)
         self._wob_pub = self.create_publisher(Float64, WOB_TOPIC, COMMAND_QOS)
         self.create_subscription(String, REGIME_TOPIC, self._on_regime, LATCHED_QOS)
         self._pause_client = (
             self.create_client(SetBool, self._pause_service) if self._pause_service else None
         )
+        self.simulator_parameters = SimulatorParameters(
+            self, str(values["simulator_node"]), self.profile.parameter_changes,
+            self.profile.simulator,
+        )
+        """The profile's parameter changes and what became of them (``outcomes``)."""
         self._uses_sim_time = bool(self.get_parameter("use_sim_time").value)
         self._clock_seen = not self._uses_sim_time
         self._clock_sub = (
@@ -385,6 +279,7 @@ class ScenarioNode(Node):
         self.create_timer(period, self._tick)
         self._logger.info(
             f"profile '{self.profile.name}' ({self.profile_path}), {self.profile.duration_s:g} s"
+            f", {drive_topic}, {len(self.profile.parameter_changes)} parameter changes"
             + (" on simulated time" if self._uses_sim_time else " on wall-clock time")
         )
 
@@ -407,10 +302,11 @@ class ScenarioNode(Node):
     def _ready(self) -> bool:
         return (
             self._clock_seen
-            and self._torque_pub.get_subscription_count() >= self._min_command_subscribers
+            and self._drive_pub.get_subscription_count() >= self._min_command_subscribers
             and self._wob_pub.get_subscription_count() >= self._min_command_subscribers
             and self.count_subscribers(JOINT_STATES_TOPIC) >= self._min_state_subscribers
             and (self._pause_client is None or self._pause_client.service_is_ready())
+            and self.simulator_parameters.ready()
         )
 
     def _check_startup(self) -> None:
@@ -418,15 +314,20 @@ class ScenarioNode(Node):
             return
         if not self._ready():
             if time.monotonic() - self._created > self._startup_timeout:
+                services = ", ".join(
+                    [self._pause_service, *self.simulator_parameters.services()]
+                )
                 self._logger.error(
                     f"no simulator within {self._startup_timeout:g} s (command subscribers, "
-                    f"/clock with use_sim_time, service '{self._pause_service}')"
+                    f"/clock with use_sim_time, services {services})"
                 )
                 self._finish(exit_code=1)
             return
         self._startup_timer.cancel()
         self._start_ns = self.get_clock().now().nanoseconds
         self._start_wall = time.monotonic()
+        self.simulator_parameters.check_settings()
+        self.simulator_parameters.apply_due(0.0)
         self._publish_commands(0.0)
         if self._pause_client is not None:
             self._pause_client.call_async(SetBool.Request(data=False))
@@ -438,14 +339,15 @@ class ScenarioNode(Node):
         return 1e-9 * (self.get_clock().now().nanoseconds - self._start_ns)
 
     def _publish_commands(self, t: float) -> None:
-        torque, wob = self.profile.commands_at(t)
-        self._torque_pub.publish(Float64(data=torque))
+        drive, wob = self.profile.commands_at(t)
+        self._drive_pub.publish(Float64(data=drive))
         self._wob_pub.publish(Float64(data=wob))
 
     def _tick(self) -> None:
         if self._start_ns is None or self.finished:
             return
         t = self._profile_time()
+        self.simulator_parameters.apply_due(t)
         if t >= self.profile.duration_s:
             self._publish_commands(self.profile.duration_s)
             self._finish(exit_code=0)
@@ -460,7 +362,8 @@ class ScenarioNode(Node):
         self._changes.append((when, message.data))
 
     def _finish(self, exit_code: int) -> None:
-        """Print (and optionally write) the summary and mark the node finished."""
+        """Print (and optionally write) the summary and mark the node finished. A refused
+        or unanswered parameter change, or no regime reported, makes the exit code 1."""
         if self.finished:
             return
         self.finished = True
@@ -468,21 +371,30 @@ class ScenarioNode(Node):
         end_s = min(self._profile_time(), self.profile.duration_s) if started else 0.0
         wall = time.monotonic() - self._start_wall if started else 0.0
         visits = regime_visits(self.profile, self._changes, end_s)
-        if started and not visits:
+        parameters = self.simulator_parameters
+        parameters.close()
+        counts = parameters.counts()
+        if exit_code == 0 and (not visits or counts[REFUSED] or counts[UNANSWERED]):
             exit_code = 1
         self.exit_code = exit_code
-        self.summary = format_summary(self.profile, visits, wall)
+        self.summary = format_summary(
+            self.profile, visits, wall, parameters.outcomes, parameters.differences
+        )
         print(self.summary, flush=True)
         target = self._summary_json
         if target:
             record = {
                 "scenario": self.profile.name,
                 "profile": str(self.profile_path),
+                "drive_mode": self.profile.drive_mode,
                 "duration_s": self.profile.duration_s,
                 "simulated_s": end_s,
                 "wall_s": wall,
                 "regimes": [asdict(visit) for visit in visits],
                 "final_regime": visits[-1].regime if visits else None,
+                "parameter_changes": [asdict(outcome) for outcome in parameters.outcomes],
+                "parameter_change_counts": counts,
+                "simulator_differences": list(parameters.differences),
                 "exit_code": exit_code,
             }
             write_json(record, target)
@@ -494,8 +406,8 @@ class ScenarioNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``scenario``: play the profile, print the regime summary, exit
-    (0 done, 1 no simulator or no regime reported, 2 bad profile or parameters, 130
-    interrupted)."""
+    (0 done, 1 no simulator, no regime reported, or a parameter change refused or
+    unanswered, 2 bad profile or parameters, 130 interrupted)."""
     rclpy.init(args=args)
     try:
         node = ScenarioNode()
