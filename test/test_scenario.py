@@ -164,6 +164,13 @@ def test_the_scenario_node_refuses_a_bad_profile_with_exit_2(
     )  # fmt: skip
     assert result.returncode == 2, result.stderr
     assert "command_rate_hz" in result.stderr and "Traceback" not in result.stderr
+    result = subprocess.run(
+        [sys.executable, "-P", "-m", "drillstring_twin.nodes.scenario", "--ros-args",
+         "-p", "profile:=soft_torque_demo", "-p", "simulator_node:=no such node"],
+        capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert result.returncode == 2, result.stderr
+    assert "no such node/set_parameters" in result.stderr and "Traceback" not in result.stderr
 
 
 def test_main_job_sets_its_rates_and_lets_the_profile_and_user_override() -> None:
@@ -234,7 +241,8 @@ def test_regime_visits_merge_repeats_and_carry_the_commands() -> None:
 
 
 def test_main_job_runs_simulator_and_scenario(tmp_path: Path, ros_domain_id: int) -> None:
-    """A short WOB step (eps 150 -> 190) through the real processes."""
+    """A short WOB step (eps 150 -> 190) and a live parameter change through the real
+    processes."""
     profile = {
         "name": "short_step",
         "simulator": {"n_pipes": 1, "initial_state": "rotating", "publish_rate_hz": 20.0},
@@ -243,6 +251,7 @@ def test_main_job_runs_simulator_and_scenario(tmp_path: Path, ros_domain_id: int
             "wob_n": [[0.0, SCALE.wob_to_si(150.0)], [10.0, SCALE.wob_to_si(150.0)],
                       [10.0, SCALE.wob_to_si(190.0)]],
         },
+        "parameters": [{"time_s": 5.0, "set": {"max_wob_n": 140000.0}}],  # a live limit
         "duration_s": 150.0,
     }
     path = tmp_path / "short_step.yaml"
@@ -269,6 +278,11 @@ def test_main_job_runs_simulator_and_scenario(tmp_path: Path, ros_domain_id: int
     assert regimes[0] == "constant_rotation"
     assert regimes[-1] == "bit_sticking"
     assert record["simulated_s"] == pytest.approx(150.0)
+    # the simulator took the live change and runs with the profile's simulator settings
+    [change] = record["parameter_changes"]
+    assert (change["name"], change["value"], change["status"]) == ("max_wob_n", 140000.0, "applied")
+    assert change["sent_s"] >= 5.0  # (how much later depends on the machine's load)
+    assert record["simulator_differences"] == []
     sticking = record["regimes"][-1]
     assert sticking["wob_n_start"] == pytest.approx(SCALE.wob_to_si(190.0))
     assert "Final regime: bit_sticking" in result.stdout

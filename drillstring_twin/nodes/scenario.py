@@ -26,7 +26,11 @@ from typing import Any
 import rclpy
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    NameValidationException,
+)
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -61,6 +65,11 @@ from .scenario_parameters import (
     SimulatorParameters,
 )
 from .scenario_profile import ProfileError, ScenarioProfile, resolve_profile
+
+__all__ = [  # the profile reader's names stay importable from here
+    "DRIVE_TOPICS", "SCENARIO_SPECS", "ProfileError", "RegimeVisit", "ScenarioNode",
+    "ScenarioProfile", "format_summary", "main", "regime_visits", "resolve_profile",
+]
 
 DRIVE_TOPICS = {"torque": SURFACE_TORQUE_TOPIC, "speed": SURFACE_SPEED_TOPIC}
 """The command topic of each drive mode."""
@@ -222,6 +231,8 @@ def _refusal(values: Mapping[str, ParameterValue]) -> str | None:
         reason = spec.refusal(values[name])
         if reason is not None:
             return reason
+    if not values["simulator_node"]:
+        return "simulator_node must name the simulator node"
     return None
 
 
@@ -408,10 +419,22 @@ def main(args: list[str] | None = None) -> int:
     """Console script ``scenario``: play the profile, print the regime summary, exit
     (0 done, 1 no simulator, no regime reported, or a parameter change refused or
     unanswered, 2 bad profile or parameters, 130 interrupted)."""
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except RuntimeError as error:  # rclpy's RCLError: the ROS arguments do not parse
+        print(
+            f"{SCENARIO_NODE_NAME}: invalid arguments: {error}\n(every -p NAME:=VALUE needs "
+            "a value; see --ros-args --help)", file=sys.stderr,
+        )
+        return 2
     try:
         node = ScenarioNode()
-    except (ProfileError, InvalidParameterValueException, InvalidParameterTypeException) as error:
+    except (
+        ProfileError,
+        InvalidParameterValueException,
+        InvalidParameterTypeException,
+        NameValidationException,  # a service name of the simulator that ROS refuses
+    ) as error:
         print(f"{SCENARIO_NODE_NAME}: {error}", file=sys.stderr)
         try_shutdown()
         return 2
