@@ -15,10 +15,13 @@
 #                             without sticking again (50 - 51.3 rpm from 360 s). Under stiff_pi
 #                             the same restart goes back into stick-slip (0 <-> 118 rpm).
 #
-# The simulator must run in speed mode on the rig (both read-only, so set at start-up):
+# The simulator must run in speed mode on the rig (both read-only, so set at start-up);
+# paused, so that the scenario starts it at t = 0, and at 20 Hz of simulated time (as the
+# main job does: fewer /clock messages, so the scenario's clock keeps up at high factors):
 #
 #   ros2 run drillstring_twin simulator --ros-args -p drive_mode:=speed -p rig:=land_3000m \
-#       -p start_paused:=true -p initial_wob_n:=50000.0 -p real_time_factor:=10.0
+#       -p start_paused:=true -p initial_wob_n:=50000.0 -p publish_rate_hz:=20.0 \
+#       -p real_time_factor:=10.0
 #   ros2 run drillstring_twin scenario --ros-args -p profile:=soft_torque_demo \
 #       -p use_sim_time:=true
 #
@@ -27,14 +30,19 @@
 # main job (./run.sh) runs torque-driven profiles only and refuses this one.
 #
 # The scenario node waits for the simulator, commands cmd/surface_speed and cmd/wob, and
-# sets the simulator's live parameter top_drive_controller at 150 s and 300 s through
-# drillstring_simulator/set_parameters. It checks the `simulator:` settings below against
-# the running simulator and warns about any difference (e.g. a simulator started in torque
-# mode). At the end it prints the regimes the simulator reported and the parameter changes
-# with what the simulator answered (exit status 1 if one was refused). With the 20 s regime
-# window the model gives: stick_slip from 13 s, transient from 172 s, constant_rotation
-# from 202 s, transient 302 s, bit_sticking 324 s, transient 334 s, constant_rotation from
-# 368 s to the end (labels lag the motion by up to the window).
+# sets the simulator's live parameter top_drive_controller at the first command tick at or
+# after 150 s and 300 s through drillstring_simulator/set_parameters (the simulator logs
+# the bumpless switch). It checks the `simulator:` settings below against the running
+# simulator and warns about any difference: a simulator started in torque mode rejects
+# the speed commands and refuses the controller changes, and the report says so. At the
+# end it prints the parameter changes with what the simulator answered (exit status 1 if
+# one was refused) and the regimes the simulator reported; with the 20 s regime window:
+#
+#   0 - 13 s bit_sticking/transient (start-up), 13 - 172 s stick_slip, 172 - 202 s
+#   transient, 202 - 302 s constant_rotation, 302 - 334 s transient/bit_sticking (the
+#   connection), 334 - 367 s transient, 367 - 450 s constant_rotation
+#
+# (labels lag the motion by up to the window; the model alone gives the same sequence).
 name: soft_torque_demo
 description: land_3000m at 50 rpm and 50 kN, speed-driven; stiff_pi, then soft_torque, then z_torque across a connection
 simulator:  # the simulator's start-up parameters this scenario is meant for
