@@ -29,7 +29,7 @@ from mcap_ros2.reader import read_ros2_messages
 from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
+from std_msgs.msg import Float64, String
 
 import drillstring_twin.bags
 from drillstring_twin.bag_cli import register_cli
@@ -39,7 +39,7 @@ from drillstring_twin.bags.metadata import INFINITE_NANOSECONDS
 from drillstring_twin.bags.plot import plot_bag
 from drillstring_twin.bags.reading import JointSeries, ScalarSeries, WrenchSeries
 from drillstring_twin.bags.repair import repair_bag
-from drillstring_twin.bags.replay import plan_replay
+from drillstring_twin.bags.replay import plan_replay, read_replay_plan
 from drillstring_twin.bags.writer import message_definition
 from drillstring_twin.model import disk_names
 
@@ -556,6 +556,18 @@ def joint_series(names: list[str], samples: int, first_step: int = 1) -> JointSe
         velocity=np.ones((samples, len(names))),
         effort=effort,
     )
+
+
+def test_a_speed_driven_run_is_refused_by_the_replay(tmp_path: Path) -> None:
+    writer = BagWriter(tmp_path / "speed")
+    joints = writer.add_topic(topic("/joint_states", "sensor_msgs/msg/JointState"))
+    speed = writer.add_topic(topic("/cmd/surface_speed", "std_msgs/msg/Float64"))
+    writer.write(speed, T0, T0, bytes(serialize_message(Float64(data=5.0))))
+    for seq in range(1, 20):
+        writer.write(joints, T0 + seq * MS, T0 + seq * MS, joint_state(seq), seq)
+    writer.close()
+    with pytest.raises(BagError, match="1 cmd/surface_speed commands: it records a speed"):
+        read_replay_plan(tmp_path / "speed")
 
 
 def test_replay_plan_places_commands_on_steps_without_ros() -> None:

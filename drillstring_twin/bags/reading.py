@@ -26,6 +26,7 @@ JOINT_STATES = "joint_states"
 BIT_TORQUE = "bit_torque"
 REGIME = "regime"
 SURFACE_TORQUE_COMMAND = "cmd/surface_torque"
+SURFACE_SPEED_COMMAND = "cmd/surface_speed"
 WOB_COMMAND = "cmd/wob"
 DIAGNOSTICS = "/diagnostics"
 TOPIC_TYPES = {
@@ -33,6 +34,7 @@ TOPIC_TYPES = {
     BIT_TORQUE: "geometry_msgs/msg/WrenchStamped",
     REGIME: "std_msgs/msg/String",
     SURFACE_TORQUE_COMMAND: "std_msgs/msg/Float64",
+    SURFACE_SPEED_COMMAND: "std_msgs/msg/Float64",
     WOB_COMMAND: "std_msgs/msg/Float64",
     DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
 }

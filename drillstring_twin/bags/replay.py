@@ -24,6 +24,7 @@ from drillstring_twin.model.pipes import pipe_count
 
 from .metadata import BagError
 from .reading import (
+    SURFACE_SPEED_COMMAND,
     SURFACE_TORQUE_COMMAND,
     WOB_COMMAND,
     FloatArray,
@@ -159,6 +160,13 @@ def plan_replay(
 def read_replay_plan(path: Path, namespace: str | None = None) -> ReplayPlan:
     """Read bag ``path`` and plan its replay (BagError if it cannot be read or replayed)."""
     with open_bag(path) as reader:
+        speed = read_scalar(reader, path, SURFACE_SPEED_COMMAND, namespace)
+        if speed.value.size:
+            raise BagError(
+                f"{path}: the bag holds {speed.value.size} {SURFACE_SPEED_COMMAND} commands: "
+                "it records a speed-driven run, and the replay drives a torque-driven "
+                "simulator only (not supported yet)"
+            )
         joints = read_joint_states(reader, path, namespace)
         wrench = read_bit_torque(reader, path, namespace)
         torque = read_scalar(reader, path, SURFACE_TORQUE_COMMAND, namespace)
