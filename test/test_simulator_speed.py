@@ -184,8 +184,9 @@ def test_torque_mode_rejects_speed_commands_and_top_drive_changes(ros: Harness) 
 
 @pytest.mark.parametrize("arguments, reason", [
     (["-p", "rig:=offshore"], "no shipped rig of that name"),
-    (["-p", "drive_mode:=speed", "-p", "initial_state:=sticking"],
-     "initial_state 'sticking' at 0 rad/s"),
+    (["-p", "drive_mode:=speed", "-p", "initial_state:=sticking",
+      "-p", "initial_surface_speed_rad_s:=5.0"],
+     "initial_state 'sticking' at 5 rad/s, 27692.2 N: no sticking equilibrium at the setpoint"),
 ])  # fmt: skip
 def test_a_bad_start_is_a_clear_error_and_exit_code_2(
     venv_bin: Path, ros_domain_id: int, arguments: list[str], reason: str
