@@ -39,7 +39,7 @@ from drillstring_twin.model import (
 )
 from drillstring_twin.model.modes import fixed_free_frequency
 from drillstring_twin.model.rig import Damping, Friction, LumpedPart, Steel, Tube, TubeString
-from drillstring_twin.model.rig_file import _DERIVED_FROM, rig_as_mapping, rig_from_mapping
+from drillstring_twin.model.rig_file import DERIVED_FROM, rig_as_mapping, rig_from_mapping
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +67,7 @@ def test_paper_rig_is_table_1_and_the_default_scale(rigs: Path) -> None:
 
 def test_every_model_parameter_names_the_rig_keys_it_comes_from() -> None:
     names = {f.name for f in (*dataclasses.fields(ModelParameters), *dataclasses.fields(SIScale))}
-    assert set(_DERIVED_FROM) == names
+    assert set(DERIVED_FROM) == names
 
 
 def test_packaged_rig_is_installed(rigs: Path) -> None:

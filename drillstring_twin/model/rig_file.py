@@ -44,7 +44,7 @@ OTHER_SECTIONS = {"damping": Damping, "friction": Friction, "top_drive": TopDriv
 OPTIONAL = ("name", "description", "top_drive")
 SCALARS = ("name", "description", "top_drive_inertia_kg_m2", "bit_diameter_m", "pipe_elements")
 
-_DERIVED_FROM = {
+DERIVED_FROM = {
     "n_pipes": "pipe_elements",
     "gamma_p": "drill_pipe, top_drive_inertia_kg_m2, pipe_elements",
     "gamma_r": "bha or collar, top_drive_inertia_kg_m2",
@@ -181,9 +181,9 @@ def override_rig(rig: Rig, overrides: Mapping[str, Any]) -> Rig:
     """
     mapping = rig_as_mapping(rig)
     for key, value in overrides.items():
-        if key in _DERIVED_FROM:
+        if key in DERIVED_FROM:
             raise RigFileError(
-                f"derived from the rig {rig.name!r}; override {_DERIVED_FROM[key]} instead", key
+                f"derived from the rig {rig.name!r}; override {DERIVED_FROM[key]} instead", key
             )
         section, _, leaf = key.rpartition(".")
         target = mapping.get(section) if section else mapping

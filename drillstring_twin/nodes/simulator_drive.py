@@ -31,7 +31,7 @@ from drillstring_twin.model import (
     load_rig,
     override_rig,
 )
-from drillstring_twin.model.rig_file import _DERIVED_FROM
+from drillstring_twin.model.rig_file import DERIVED_FROM
 from drillstring_twin.model.top_drive import (
     DEFAULT_MAX_TORQUE_NM,
     DEFAULT_SPEED_RAMP_RAD_S2,
@@ -154,7 +154,7 @@ def string_parameters(values: Mapping[str, Any]) -> tuple[ModelParameters, SISca
         if name != "n_pipes" and values[name] != default:
             raise ParameterError(
                 f"{name} = {values[name]!r}: derived from the rig {rig.name!r} "
-                f"({_DERIVED_FROM[name]}); change the rig file"
+                f"({DERIVED_FROM[name]}); change the rig file"
             )
     if values["n_pipes"] != _STRING_DEFAULTS["n_pipes"]:
         rig = override_rig(rig, {"pipe_elements": values["n_pipes"]})
