@@ -22,11 +22,13 @@ from scipy.optimize import brentq
 
 from ...model import (
     DEFAULT_STEP,
+    Commands,
     DrillString,
     EventKind,
     HybridState,
     Mode,
     OperatingPoint,
+    SpeedPoint,
 )
 from ...model import variational as var
 
@@ -48,7 +50,8 @@ class OrbitOptions:
 
 # -- segments ---------------------------------------------------------------------------
 class SlipSegment(NamedTuple):
-    """A forward-slip segment with its sensitivities (reduced state: twists, speeds)."""
+    """A forward-slip segment with its sensitivities (reduced state: twists, speeds and the
+    speed loop's states)."""
 
     end: FloatArray  # reduced state after the segment
     sensitivity: FloatArray  # dx(T)/dx(0)
@@ -57,20 +60,38 @@ class SlipSegment(NamedTuple):
     interior_minimum: float  # lowest interior local minimum of w_b (inf if none)
 
 
+def kernel_state(system: DrillString, x: FloatArray, point: Commands) -> FloatArray:
+    """The kernel state of the reduced state ``x`` at the commands ``point`` (a speed-driven
+    string's setpoint state holds the setpoint: it is constant on an orbit)."""
+    if isinstance(point, SpeedPoint):
+        return system.layout.kernel_state(x, point.setpoint)
+    return system.layout.kernel_state(x)
+
+
+_COMMAND_CODES = {OperatingPoint: (var.PARAM_UPS,), SpeedPoint: (var.PARAM_SETPOINT,)}
+
+
 def slip_segment(
-    system: DrillString, x0: FloatArray, duration: float, point: OperatingPoint, param: int,
+    system: DrillString, x0: FloatArray, duration: float, point: Commands, param: int,
     max_step: float,
 ) -> SlipSegment:
-    """Forward slip over ``duration`` from the reduced state ``x0``, with sensitivities."""
+    """Forward slip over ``duration`` from the reduced state ``x0``, with sensitivities (to
+    the command ``param``, one of ``model.variational.PARAM_*`` of this string's drive)."""
     if not math.isfinite(duration) or duration <= 0.0 or duration > 1e4:
         raise ValueError(f"slip duration {duration} is not a positive finite time")
+    system.check_commands(point)
+    if param not in (var.PARAM_NONE, var.PARAM_EPS, *_COMMAND_CODES[type(point)]):
+        raise ValueError(f"no sensitivity {param} for a {system.drive_mode}-driven string")
     m = x0.size
-    y = system.layout.kernel_state(x0)
+    y = kernel_state(system, x0, point)
     tangents = np.zeros((m + 1, m))
     tangents[:m, :m] = np.eye(m)
-    n_steps = max(1, math.ceil(duration / max_step))
+    n_steps = max(1, math.ceil(duration / min(max_step, system.stable_step)))
+    # the drive: the torque ``ups``, or the setpoint's ramp (none: it holds on an orbit)
+    drive = point.ups if isinstance(point, OperatingPoint) else 0.0
     minimum, _ = var.slip_flow(
-        y, duration, n_steps, param, point.ups, point.eps, system.kernel, tangents
+        y, duration, n_steps, param, drive, point.eps, system.kernel, system.kernel_loop,
+        tangents,
     )
     if not np.all(np.isfinite(y)):
         raise ArithmeticError("the slip segment diverged")
@@ -80,15 +101,15 @@ def slip_segment(
     )
 
 
-def slip_field(system: DrillString, x: FloatArray, point: OperatingPoint) -> FloatArray:
+def slip_field(system: DrillString, x: FloatArray, point: Commands) -> FloatArray:
     """Reduced forward-slip vector field of eq. (5)."""
-    y = system.layout.kernel_state(x)
+    y = kernel_state(system, x, point)
     return system.reduced(system.vector_field(y, Mode.SLIP_FORWARD, point))
 
 
-def stick_field(system: DrillString, x: FloatArray, point: OperatingPoint) -> FloatArray:
+def stick_field(system: DrillString, x: FloatArray, point: Commands) -> FloatArray:
     """Reduced stick vector field of eq. (7) (the bit speed stays 0)."""
-    y = system.layout.kernel_state(x)
+    y = kernel_state(system, x, point)
     return system.reduced(system.vector_field(y, Mode.STICK, point))
 
 
