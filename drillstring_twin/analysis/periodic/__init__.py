@@ -24,6 +24,9 @@ from .limits import (
     stick_slip_limits_path,
 )
 from .segments import (
+    LinearStickFlow,
+    LoopStickFlow,
+    MotorSaturationError,
     OrbitError,
     OrbitOptions,
     OrbitSegment,
@@ -31,17 +34,32 @@ from .segments import (
     SlipSegment,
     StickFlow,
     slip_segment,
+    stick_flow,
 )
-from .shooting import CommandPath, StickSlipProblem, SweepParameter, TorsionalProblem
+from .shooting import (
+    CommandPath,
+    OrbitPath,
+    SpeedPath,
+    SpeedSweepParameter,
+    StickSlipProblem,
+    SweepParameter,
+    TorsionalProblem,
+)
 
 __all__ = [
     "CommandPath",
+    "LinearStickFlow",
+    "LoopStickFlow",
+    "MotorSaturationError",
     "OrbitError",
     "OrbitOptions",
+    "OrbitPath",
     "OrbitSegment",
     "PeriodicOrbit",
     "Seed",
     "SlipSegment",
+    "SpeedPath",
+    "SpeedSweepParameter",
     "StickFlow",
     "StickSlipLimits",
     "StickSlipProblem",
@@ -54,6 +72,7 @@ __all__ = [
     "simulation_seed",
     "slip_segment",
     "stable_fold",
+    "stick_flow",
     "stick_slip_branch",
     "stick_slip_limits",
     "stick_slip_limits_path",

@@ -20,6 +20,7 @@ from ...model import (
     Mode,
     Stepper,
     equilibrium_branch,
+    initial_state,
     rotating_state,
     sticking_state,
 )
@@ -32,8 +33,8 @@ from ..continuation import (
     PseudoArclength,
     continuation,
 )
-from .segments import OrbitError, OrbitOptions, StickFlow
-from .shooting import CommandPath, StickSlipProblem, TorsionalProblem
+from .segments import OrbitError, OrbitOptions, stick_command, stick_flow
+from .shooting import CommandPath, OrbitPath, StickSlipProblem, TorsionalProblem, check_path
 
 FloatArray = NDArray[np.float64]
 
@@ -106,15 +107,22 @@ def grazing_seed(torsional: BranchPoint, layout: StateLayout) -> Seed:
 
 def simulation_seed(
     system: DrillString,
-    path: CommandPath,
+    path: OrbitPath,
     value: float,
     initial: HybridState | None = None,
     transient: float = 60.0,
 ) -> Seed | None:
     """A stick-slip cycle reached by simulation (from rest unless ``initial`` is given) at
-    ``value`` of the swept command, or None when the run does not settle on stick-slip."""
+    ``value`` of the swept command, or None when the run does not settle on stick-slip (a
+    speed-driven string's setpoint must also have ramped up to the commanded one)."""
+    check_path(system, path)
     point = path.point(value)
-    start = initial if initial is not None else sticking_state(system, 0.0)
+    if initial is not None:
+        start = initial
+    elif system.loop is None:
+        start = sticking_state(system, 0.0)
+    else:
+        start = initial_state(system, point, "rest")
     stepper = Stepper(system, start, max_step=DEFAULT_STEP)
     stepper.advance(transient, point)
     for _ in range(5000):
@@ -124,9 +132,10 @@ def simulation_seed(
     else:
         return None
     layout = system.layout
-    stick = StickFlow(system)
-    wait = stick.break_away_time(
-        layout.stick_part(system.reduced(stepper.state.y)), point.ups,
+    if layout.has_speed_loop and stepper.state.y[layout.setpoint] != stick_command(point):
+        return None  # the setpoint still ramps: not yet a cycle at these commands
+    wait = stick_flow(system).break_away_time(
+        layout.stick_part(system.reduced(stepper.state.y)), stick_command(point),
         system.params.mu_sb * point.eps,
     )
     if wait is None:
@@ -183,7 +192,7 @@ def torsional_branch(
 
 def stick_slip_branch(
     system: DrillString,
-    path: CommandPath,
+    path: OrbitPath,
     bounds: tuple[float, float],
     seed: Seed,
     options: ContinuationOptions | None = None,

@@ -12,6 +12,8 @@ along the flow onto the section (which removes the trivial multiplier).
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
@@ -113,9 +115,24 @@ def stick_field(system: DrillString, x: FloatArray, point: Commands) -> FloatArr
     return system.reduced(system.vector_field(y, Mode.STICK, point))
 
 
-class StickFlow:
-    """Exact solution of the linear stick flow (eq. (7)) in the reduced state without the bit
-    speed: ``z(t) = z* + expm(A t) (z(0) - z*)`` with ``z*`` the sticking equilibrium."""
+def reaction_gradient(system: DrillString) -> FloatArray:
+    """Gradient of the reaction torque ``tau_r`` (eq. (4)) in the reduced state, loop states
+    included (the model's gradient stops at the bit speed)."""
+    gradient = np.zeros(system.layout.reduced_size)
+    chain_part = system.reaction_gradient()
+    gradient[: chain_part.size] = chain_part
+    return gradient
+
+
+def stick_command(point: Commands) -> float:
+    """The command the stick flow takes: the torque ``ups``, or the speed setpoint."""
+    return point.ups if isinstance(point, OperatingPoint) else point.setpoint
+
+
+class LinearStickFlow(ABC):
+    """The linear stick flow (eq. (7)) ``z' = A z + (command) b`` in the reduced state without
+    the bit speed, solved exactly by modal decomposition (``expm`` where the modes are
+    ill-conditioned), with the first time the reaction torque of eq. (8) reaches break-away."""
 
     def __init__(self, system: DrillString) -> None:
         self.matrix = system.stick_matrix()
@@ -124,16 +141,9 @@ class StickFlow:
         self.modes = modes
         self.inverse_modes = np.linalg.inv(modes)
         self._modal = bool(np.linalg.cond(modes) < 1e6)
-        layout = system.layout
         # tau_r = zeta_b w_r + beta_b (theta_r - theta_b) in stick (eq. (8)): w_b = 0
-        self.reaction_row = layout.stick_part(system.reaction_gradient())
-        self.unit_equilibrium = np.zeros(layout.stick_size)
-        self.unit_equilibrium[layout.twist_slice] = 1.0 / system.chain.link_stiffness
+        self.reaction_row = system.layout.stick_part(reaction_gradient(system))
         self._reaction_modes = self.reaction_row @ modes
-
-    def equilibrium(self, ups: float) -> FloatArray:
-        """The sticking equilibrium ``x_bs`` (twists ``ups / beta``, speeds 0)."""
-        return ups * self.unit_equilibrium
 
     def propagator(self, duration: float) -> FloatArray:
         """``expm(A t)``, from the modal decomposition (``scipy.linalg.expm`` when the modes
@@ -143,66 +153,219 @@ class StickFlow:
             return np.real(scaled @ self.inverse_modes)
         return np.asarray(expm(self.matrix * duration))
 
-    def flow(self, z: FloatArray, duration: float, ups: float) -> tuple[FloatArray, FloatArray]:
-        """State after ``duration`` of stick and the propagator."""
-        propagator = self.propagator(duration)
-        rest = self.equilibrium(ups)
-        return rest + propagator @ (z - rest), propagator
+    @abstractmethod
+    def flow(
+        self, z: FloatArray, duration: float, command: float
+    ) -> tuple[FloatArray, FloatArray]:
+        """State after ``duration`` of stick from ``z`` and the propagator."""
 
-    def reaction(self, z: FloatArray, times: FloatArray, ups: float) -> FloatArray:
+    @abstractmethod
+    def command_sensitivity(self, duration: float) -> FloatArray:
+        """``dz(duration)/d(command)`` of the stick flow."""
+
+    @abstractmethod
+    def reaction(self, z: FloatArray, times: FloatArray, command: float) -> FloatArray:
         """``tau_r`` (eq. (8)) at ``times`` of the stick flow from ``z``."""
-        amplitudes = self.inverse_modes @ (z - self.equilibrium(ups))
-        level = float(self.reaction_row @ self.equilibrium(ups))
-        modal = np.exp(np.outer(times, self.eigenvalues)) @ (self._reaction_modes * amplitudes)
-        return np.asarray(level + np.real(modal), dtype=np.float64)
+
+    @abstractmethod
+    def check_drive(self, z: FloatArray, duration: float, command: float) -> None:
+        """Raise :class:`OrbitError` where the drive leaves the linear stick flow over
+        ``duration`` from ``z``."""
 
     def break_away_time(
-        self, z: FloatArray, ups: float, break_away: float, horizon: float = 100.0
+        self, z: FloatArray, command: float, break_away: float, horizon: float = 100.0
     ) -> float | None:
         """First time the reaction torque reaches ``break_away`` (None: not before
         ``horizon``; the stick flow then settles below it or takes longer)."""
         times = np.linspace(0.0, horizon, 20001)
-        above = np.nonzero(self.reaction(z, times, ups) >= break_away)[0]
+        above = np.nonzero(self.reaction(z, times, command) >= break_away)[0]
         if above.size == 0:
             return None
         if above[0] == 0:
             return 0.0
         return float(
             brentq(
-                lambda t: float(self.reaction(z, np.array([t]), ups)[0]) - break_away,
+                lambda t: float(self.reaction(z, np.array([t]), command)[0]) - break_away,
                 times[above[0] - 1], times[above[0]], xtol=1e-14,
             )
         )
 
     def reaction_extremes(
-        self, z: FloatArray, duration: float, ups: float, samples: int = 96
+        self, z: FloatArray, duration: float, command: float, samples: int = 96
     ) -> tuple[float, float]:
         """Largest interior local maximum and smallest interior local minimum of ``tau_r`` over
-        ``(0, duration)`` (``-inf``/``inf`` when there is none), from the modal solution at
-        ``samples`` points refined by a parabola through the neighbours of each extremum."""
-        if duration <= 0.0:
-            return -math.inf, math.inf
-        times = np.linspace(0.0, duration, samples + 1)
+        ``(0, duration)`` (``-inf``/``inf`` when there is none)."""
 
         def reaction(t: FloatArray) -> FloatArray:
-            return self.reaction(z, t, ups)
+            return self.reaction(z, t, command)
 
-        values = reaction(times)
-        highest, lowest = -math.inf, math.inf
-        for i in range(1, samples):
-            left, middle, right = values[i - 1], values[i], values[i + 1]
-            for sign in (1.0, -1.0):
-                if sign * middle >= sign * left and sign * middle >= sign * right:
-                    # parabola through the three samples, then its vertex on the exact curve
-                    curvature = left - 2.0 * middle + right
-                    shift = 0.0 if curvature == 0.0 else 0.5 * (left - right) / curvature
-                    t = times[i] + float(np.clip(shift, -1.0, 1.0)) * (times[1] - times[0])
-                    value = float(reaction(np.array([t]))[0])
-                    if sign > 0:
-                        highest = max(highest, value, float(middle))
-                    else:
-                        lowest = min(lowest, value, float(middle))
-        return highest, lowest
+        return interior_extremes(reaction, duration, samples)
+
+
+def interior_extremes(
+    output: Callable[[FloatArray], FloatArray], duration: float, samples: int
+) -> tuple[float, float]:
+    """Largest interior local maximum and smallest interior local minimum of ``output(t)``
+    over ``(0, duration)`` (``-inf``/``inf`` when there is none), from ``samples`` points
+    refined by a parabola through the neighbours of each extremum."""
+    if duration <= 0.0:
+        return -math.inf, math.inf
+    times = np.linspace(0.0, duration, samples + 1)
+    values = output(times)
+    highest, lowest = -math.inf, math.inf
+    for i in range(1, samples):
+        left, middle, right = values[i - 1], values[i], values[i + 1]
+        for sign in (1.0, -1.0):
+            if sign * middle >= sign * left and sign * middle >= sign * right:
+                # parabola through the three samples, then its vertex on the exact curve
+                curvature = left - 2.0 * middle + right
+                shift = 0.0 if curvature == 0.0 else 0.5 * (left - right) / curvature
+                t = times[i] + float(np.clip(shift, -1.0, 1.0)) * (times[1] - times[0])
+                value = float(output(np.array([t]))[0])
+                if sign > 0:
+                    highest = max(highest, value, float(middle))
+                else:
+                    lowest = min(lowest, value, float(middle))
+    return highest, lowest
+
+
+class StickFlow(LinearStickFlow):
+    """The stick flow of a torque-driven string (command: the torque ``ups``):
+    ``z(t) = z* + expm(A t) (z(0) - z*)`` with ``z*`` the sticking equilibrium."""
+
+    def __init__(self, system: DrillString) -> None:
+        super().__init__(system)
+        layout = system.layout
+        self.unit_equilibrium = np.zeros(layout.stick_size)
+        self.unit_equilibrium[layout.twist_slice] = 1.0 / system.chain.link_stiffness
+
+    def equilibrium(self, ups: float) -> FloatArray:
+        """The sticking equilibrium ``x_bs`` (twists ``ups / beta``, speeds 0)."""
+        return ups * self.unit_equilibrium
+
+    def flow(
+        self, z: FloatArray, duration: float, command: float
+    ) -> tuple[FloatArray, FloatArray]:
+        """State after ``duration`` of stick and the propagator."""
+        propagator = self.propagator(duration)
+        rest = self.equilibrium(command)
+        return rest + propagator @ (z - rest), propagator
+
+    def command_sensitivity(self, duration: float) -> FloatArray:
+        """``dz/d(ups)``: the equilibrium's share that the flow has reached."""
+        rest = self.unit_equilibrium
+        return np.asarray(rest - self.propagator(duration) @ rest)
+
+    def check_drive(self, z: FloatArray, duration: float, command: float) -> None:
+        """Nothing to check: a torque command keeps the stick flow linear."""
+
+    def reaction(self, z: FloatArray, times: FloatArray, command: float) -> FloatArray:
+        """``tau_r`` (eq. (8)) at ``times`` of the stick flow from ``z``."""
+        amplitudes = self.inverse_modes @ (z - self.equilibrium(command))
+        level = float(self.reaction_row @ self.equilibrium(command))
+        modal = np.exp(np.outer(times, self.eigenvalues)) @ (self._reaction_modes * amplitudes)
+        return np.asarray(level + np.real(modal), dtype=np.float64)
+
+
+class MotorSaturationError(OrbitError, ArithmeticError):
+    """The top drive's motor saturates inside a stick phase: the stick flow is then not
+    linear, and this layer does not compute such orbits. (An ArithmeticError too, so that a
+    continuation treats it as a point where the problem is not defined.)"""
+
+
+class LoopStickFlow(LinearStickFlow):
+    """The stick flow of a speed-driven string whose motor follows the demand (command: the
+    setpoint ``s``): ``z' = A z + s b``, the setpoint driving the table and the integral.
+
+    ``A`` has a zero eigenvalue (a stuck string holds any torque level) and the setpoint
+    forces it (the error integral grows while the table cannot follow), so there is no
+    equilibrium; mode ``j`` moves as ``c_j(t) = exp(l_j t) c_j(0) + t phi1(l_j t) beta_j``
+    with ``phi1(x) = (exp(x) - 1) / x``. The motor must stay inside its limits
+    (:meth:`check_drive`): a saturated motor makes the stick flow nonlinear.
+    """
+
+    def __init__(self, system: DrillString) -> None:
+        super().__init__(system)
+        loop, layout = system.kernel_loop, system.layout
+        assert loop is not None
+        self.max_torque = loop.max_torque
+        self.kp = loop.kp
+        table, integral, band = layout.speeds, layout.loop, layout.loop + 2
+        forcing = np.zeros(layout.reduced_size)  # b: d(x')/d(setpoint)
+        forcing[table] = loop.kp * system.kernel.inv_inertia[0]
+        forcing[integral] = 1.0
+        demand_row = np.zeros(layout.reduced_size)  # demand = kp s + demand_row x
+        demand_row[table] = -loop.kp
+        demand_row[band] = -loop.kp * loop.impedance_gain
+        demand_row[integral] = loop.ki
+        self.forcing = layout.stick_part(forcing)
+        self.demand_row = layout.stick_part(demand_row)
+        self._forcing_modes = self.inverse_modes @ self.forcing
+        self._demand_modes = self.demand_row @ self.modes
+
+    def _forced_factor(self, times: FloatArray) -> ComplexArray:
+        """``t phi1(l t)`` for every time (rows) and mode (columns)."""
+        exponent = np.outer(times, self.eigenvalues)
+        safe = np.where(exponent == 0.0, 1.0, exponent)
+        phi = np.where(exponent == 0.0, 1.0, np.expm1(safe) / safe)
+        return np.asarray(times[:, None] * phi, dtype=np.complex128)
+
+    def command_sensitivity(self, duration: float) -> FloatArray:
+        """``dz/d(setpoint) = int_0^t expm(A r) b dr``."""
+        if self._modal:
+            factor = self._forced_factor(np.array([duration]))[0]
+            return np.asarray(np.real(self.modes @ (factor * self._forcing_modes)))
+        k = self.forcing.size
+        augmented = np.zeros((k + 1, k + 1))
+        augmented[:k, :k] = self.matrix
+        augmented[:k, k] = self.forcing
+        return np.asarray(expm(augmented * duration)[:k, k])
+
+    def flow(
+        self, z: FloatArray, duration: float, command: float
+    ) -> tuple[FloatArray, FloatArray]:
+        """State after ``duration`` of stick and the propagator."""
+        propagator = self.propagator(duration)
+        return propagator @ z + command * self.command_sensitivity(duration), propagator
+
+    def _output(
+        self, output_modes: FloatArray, z: FloatArray, times: FloatArray, command: float
+    ) -> FloatArray:
+        """``row z(t)`` at ``times`` for the row whose modal weights are ``output_modes``."""
+        amplitudes = self.inverse_modes @ z
+        free = np.exp(np.outer(times, self.eigenvalues)) @ (output_modes * amplitudes)
+        forced = self._forced_factor(times) @ (output_modes * self._forcing_modes)
+        return np.asarray(np.real(free + command * forced), dtype=np.float64)
+
+    def reaction(self, z: FloatArray, times: FloatArray, command: float) -> FloatArray:
+        """``tau_r`` (eq. (8)) at ``times`` of the stick flow from ``z``."""
+        return self._output(self._reaction_modes, z, times, command)
+
+    def demand(self, z: FloatArray, times: FloatArray, command: float) -> FloatArray:
+        """The motor torque the loop demands at ``times`` of the stick flow from ``z``."""
+        return self.kp * command + self._output(self._demand_modes, z, times, command)
+
+    def check_drive(self, z: FloatArray, duration: float, command: float) -> None:
+        """:class:`MotorSaturationError` where the demand leaves ``[0, max_torque]`` during
+        the stick phase (at its ends or at an interior extremum)."""
+
+        def demand(t: FloatArray) -> FloatArray:
+            return self.demand(z, t, command)
+
+        ends = demand(np.array([0.0, max(duration, 0.0)]))
+        highest, lowest = interior_extremes(demand, duration, 96)
+        top, bottom = max(highest, float(np.max(ends))), min(lowest, float(np.min(ends)))
+        if top > self.max_torque or bottom < 0.0:
+            raise MotorSaturationError(
+                f"the motor saturates inside the stick phase (demanded torque from {bottom:.6g} "
+                f"to {top:.6g}, limits 0 and {self.max_torque:.6g}): the stick flow is not "
+                "linear there, and orbits with a saturated stick phase are not computed"
+            )
+
+
+def stick_flow(system: DrillString) -> LinearStickFlow:
+    """The stick flow of ``system``'s drive: torque-driven, or under the speed loop."""
+    return StickFlow(system) if system.loop is None else LoopStickFlow(system)
 
 
 def saltation_matrix(
@@ -249,7 +412,7 @@ class PeriodicOrbit:
     """A periodic orbit as (mode, event) segments, with its Floquet multipliers."""
 
     kind: Literal["stick_slip", "torsional"]
-    point: OperatingPoint
+    point: Commands
     segments: tuple[OrbitSegment, ...]
     monodromy: FloatArray  # at the section state, in the reduced state (twists, speeds)
     multipliers: ComplexArray  # nontrivial, by decreasing modulus
@@ -272,4 +435,5 @@ class PeriodicOrbit:
 
     def hybrid_state(self, system: DrillString) -> HybridState:
         """The section point as a kernel state (zero bit angle and work integrals)."""
-        return HybridState(system.layout.kernel_state(self.section_state), self.segments[0].mode)
+        y = kernel_state(system, self.section_state, self.point)
+        return HybridState(y, self.segments[0].mode)

@@ -8,7 +8,11 @@ the form :func:`..continuation.continuation` takes, along a one-parameter comman
   (``z``, the reduced state without the bit speed), the slip and stick durations ``T1``,
   ``T2``; equations: the bit stops at ``T1``, the stick flow returns to ``z`` after ``T2``,
   and ``z`` lies on ``Sigma``. ``T2 = 0`` is the grazing-sliding point GR-SL. The stop
-  reset ``w_b := 0`` adds a zero multiplier.
+  reset ``w_b := 0`` adds a zero multiplier. The string is torque-driven (path
+  :class:`CommandPath`) or driven by the top drive's speed loop (path :class:`SpeedPath`):
+  then ``z`` holds the loop's states too, and the setpoint, constant on an orbit, is a
+  command like ``eps``; the motor must not saturate during the stick phase
+  (:class:`~.segments.MotorSaturationError`).
 * **torsional oscillation** (:class:`TorsionalProblem`, slip only), born at the subcritical
   Hopf point: shooting from the section ``w_b' = 0`` at the bit speed's minimum; unknowns
   the reduced state and the period. Its minimum bit speed reaching 0 is again GR-SL.
@@ -32,6 +36,7 @@ from ...model import (
     Mode,
     OperatingPoint,
     ParameterError,
+    SpeedPoint,
 )
 from ...model import variational as var
 from ...model.kernel import friction_magnitude
@@ -47,16 +52,19 @@ from .segments import (
     OrbitSegment,
     PeriodicOrbit,
     SlipSegment,
-    StickFlow,
+    reaction_gradient,
     saltation_matrix,
     section_multipliers,
     slip_field,
     slip_segment,
+    stick_command,
     stick_field,
+    stick_flow,
 )
 
 FloatArray = NDArray[np.float64]
 SweepParameter = Literal["eps", "ups"]
+SpeedSweepParameter = Literal["eps", "setpoint"]
 
 
 # -- commands along a path ------------------------------------------------------------------
@@ -84,6 +92,47 @@ class CommandPath:
         return var.PARAM_EPS if self.vary == "eps" else var.PARAM_UPS
 
 
+@dataclass(frozen=True)
+class SpeedPath:
+    """A one-parameter path of a speed-driven string: ``vary`` (the weight on bit ``eps`` or
+    the speed ``setpoint``) changes, the other command is ``fixed``."""
+
+    vary: SpeedSweepParameter
+    fixed: float
+
+    def __post_init__(self) -> None:
+        if self.vary not in ("eps", "setpoint"):
+            raise ParameterError(
+                f"the swept parameter must be 'eps' or 'setpoint', got {self.vary!r}"
+            )
+        object.__setattr__(self, "fixed", check_positive("the fixed command", self.fixed))
+
+    def point(self, value: float) -> SpeedPoint:
+        """The commands where the swept parameter equals ``value``."""
+        if self.vary == "eps":
+            return SpeedPoint(setpoint=self.fixed, eps=value)
+        return SpeedPoint(setpoint=value, eps=self.fixed)
+
+    @property
+    def param_code(self) -> int:
+        """Which command the variational integrator differentiates by."""
+        return var.PARAM_EPS if self.vary == "eps" else var.PARAM_SETPOINT
+
+
+OrbitPath = CommandPath | SpeedPath
+"""A command path of either drive."""
+
+
+def check_path(system: DrillString, path: OrbitPath) -> None:
+    """ParameterError unless ``path`` commands ``system``'s drive (torque or speed)."""
+    wanted = CommandPath if system.loop is None else SpeedPath
+    if not isinstance(path, wanted):
+        raise ParameterError(
+            f"a {system.drive_mode}-driven string takes a {wanted.__name__}, "
+            f"got {type(path).__name__}"
+        )
+
+
 # -- shooting problems ----------------------------------------------------------------------
 @dataclass
 class _StickSlipEvaluation:
@@ -99,7 +148,8 @@ class StickSlipProblem:
     """Shooting for stick-slip cycles on the break-away section (continuation problem).
 
     ``u = (z, T1, T2)``: ``z`` is the reduced state at break-away without the bit speed
-    (which is 0), ``T1`` the slip and ``T2`` the stick duration; ``p`` the swept command.
+    (which is 0), ``T1`` the slip and ``T2`` the stick duration; ``p`` the swept command
+    (``path`` a :class:`CommandPath`, or a :class:`SpeedPath` for a speed-driven string).
     """
 
     spectrum_kind: SpectrumKind = "multipliers"
@@ -110,15 +160,16 @@ class StickSlipProblem:
         MonitorEvent("BA", "stick_overshoot", 0.0, terminal=True),
     )
 
-    def __init__(self, system: DrillString, path: CommandPath, options: OrbitOptions | None = None):
+    def __init__(self, system: DrillString, path: OrbitPath, options: OrbitOptions | None = None):
+        check_path(system, path)
         self.system = system
         self.path = path
         self.options = options or OrbitOptions()
-        self.stick = StickFlow(system)
+        self.stick = stick_flow(system)
         self.layout = system.layout
         self.m = self.layout.reduced_size
         self.k = self.layout.stick_size  # u[k] is the slip time T1, u[k + 1] the stick time T2
-        self.reaction_gradient = system.reaction_gradient()  # of tau_r (eq. (4))
+        self.reaction_gradient = reaction_gradient(system)  # of tau_r (eq. (4))
         self._last: _StickSlipEvaluation | None = None
 
     @property
@@ -139,9 +190,10 @@ class StickSlipProblem:
         slip = slip_segment(
             self.system, x0, float(u[self.k]), point, self.path.param_code, self.options.max_step
         )
-        stick_end, propagator = self.stick.flow(
-            self.layout.stick_part(slip.end), float(u[self.k + 1]), point.ups
-        )
+        stop = self.layout.stick_part(slip.end)
+        stick_time = float(u[self.k + 1])
+        self.stick.check_drive(stop, stick_time, stick_command(point))
+        stick_end, propagator = self.stick.flow(stop, stick_time, stick_command(point))
         evaluation = _StickSlipEvaluation(u.copy(), p, x0, slip, stick_end, propagator)
         self._last = evaluation
         return evaluation
@@ -176,9 +228,8 @@ class StickSlipProblem:
         dparam = np.zeros(k + 2)
         dparam[0] = e.slip.param_sensitivity[bit]
         dparam[1 : k + 1] = e.stick_propagator @ e.slip.param_sensitivity[keep]
-        if self.path.vary == "ups":
-            rest = self.stick.unit_equilibrium
-            dparam[1 : k + 1] += rest - e.stick_propagator @ rest
+        if self.path.vary != "eps":  # the drive's command acts in stick too
+            dparam[1 : k + 1] += self.stick.command_sensitivity(float(u[k + 1]))
         else:
             dparam[k + 1] = -mu_s
         return Linearisation(residual, jac, dparam)
@@ -218,7 +269,7 @@ class StickSlipProblem:
         break_away = self.system.params.mu_sb * point.eps
         stop_state = self.layout.stick_part(e.slip.end)
         highest, lowest = self.stick.reaction_extremes(
-            stop_state, t_stick, point.ups, self.options.stick_samples
+            stop_state, t_stick, stick_command(point), self.options.stick_samples
         )
         stop_reaction = float(self.reaction_gradient @ self.layout.with_bit_speed(stop_state))
         monitors = {
