@@ -20,11 +20,14 @@ from drillstring_twin.analysis.periodic import (
     LoopStickFlow,
     MotorSaturationError,
     PeriodicOrbit,
+    Seed,
     SpeedPath,
     StickSlipProblem,
+    orbit_continuation_options,
     simulation_seed,
     slip_segment,
     stick_flow,
+    stick_slip_branch,
 )
 from drillstring_twin.analysis.periodic.segments import kernel_state
 from drillstring_twin.model import (
@@ -325,3 +328,24 @@ def test_paths_must_match_the_drive(system: DrillString, point: SpeedPoint) -> N
     with pytest.raises(ParameterError, match="setpoint"):
         SpeedPath("ups", point.setpoint)  # type: ignore[arg-type]
     assert SpeedPath("setpoint", point.eps).point(2.0) == SpeedPoint(2.0, point.eps)
+
+
+def test_continuation_in_wob_follows_the_simulated_cycles(
+    system: DrillString, path: SpeedPath, orbit_solution: np.ndarray
+) -> None:
+    """Pseudo-arclength continuation of the orbit towards lower WOB: every point converges,
+    and the last one is the cycle that simulation settles on there."""
+    u, eps = orbit_solution[:-1], float(orbit_solution[-1])
+    direction = np.zeros(u.size + 1)
+    direction[-1] = -1.0
+    options = orbit_continuation_options((0.5 * eps, 2.0 * eps), max_steps=3, ds=2.0, ds_max=2.0)
+    branch, problem = stick_slip_branch(system, path, (0.5 * eps, 2.0 * eps),
+                                        Seed(u, eps, direction), options)
+    assert len(branch.points) == 4
+    last = branch.points[-1]
+    assert last.param < eps - 3.0
+    orbit = problem.orbit(last.state, last.param)
+    assert orbit.stable
+    run = simulate(system, orbit.hybrid_state(system), orbit.point, 8.0 * orbit.period, 0.05)
+    assert run.stick_slip_period() == pytest.approx(orbit.period, rel=1e-8)
+    assert run.stick_slip_period() < 0.995 * StickSlipProblem(system, path).orbit(u, eps).period

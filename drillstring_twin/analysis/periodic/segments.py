@@ -4,7 +4,11 @@ saltation matrices and Floquet multipliers on a section, and the orbit record.
 The slip segment (eq. (5)) is integrated with its variational equations
 (:mod:`drillstring_twin.model.variational`); the stick flow (eq. (7)) is linear and solved
 exactly by modal decomposition (``expm`` as a fallback), including the first time the
-reaction torque of eq. (8) reaches break-away. Stability comes from the monodromy matrix
+reaction torque of eq. (8) reaches break-away: :class:`StickFlow` for a torque-driven
+string, :class:`LoopStickFlow` under the top drive's speed loop (linear while the motor
+follows its demand; a motor saturating in stick is refused, :class:`MotorSaturationError`).
+The reduced state holds the loop's states too; the setpoint, constant on an orbit, is a
+command. Stability comes from the monodromy matrix
 built from the segment matrices and the saltation matrix of every mode switch, projected
 along the flow onto the section (which removes the trivial multiplier).
 """
@@ -414,7 +418,7 @@ class PeriodicOrbit:
     kind: Literal["stick_slip", "torsional"]
     point: Commands
     segments: tuple[OrbitSegment, ...]
-    monodromy: FloatArray  # at the section state, in the reduced state (twists, speeds)
+    monodromy: FloatArray  # at the section state, in the reduced state
     multipliers: ComplexArray  # nontrivial, by decreasing modulus
     measure: float  # eq. (9): mean bit speed over the period
 
