@@ -23,6 +23,8 @@ from drillstring_twin.analysis.periodic import (
     Seed,
     SpeedPath,
     StickSlipProblem,
+    TorsionalProblem,
+    held_hopf_seed,
     orbit_continuation_options,
     simulation_seed,
     slip_segment,
@@ -45,6 +47,7 @@ from drillstring_twin.model import (
     simulate,
 )
 from drillstring_twin.model import variational as var
+from drillstring_twin.model.speed_equilibria import hopf_wob
 
 RIGS = Path(__file__).resolve().parents[1] / "config" / "rigs"
 RPM = 2.0 * math.pi / 60.0
@@ -349,3 +352,25 @@ def test_continuation_in_wob_follows_the_simulated_cycles(
     run = simulate(system, orbit.hybrid_state(system), orbit.point, 8.0 * orbit.period, 0.05)
     assert run.stick_slip_period() == pytest.approx(orbit.period, rel=1e-8)
     assert run.stick_slip_period() < 0.995 * StickSlipProblem(system, path).orbit(u, eps).period
+
+
+def test_torsional_orbit_born_at_the_closed_loop_hopf_point(
+    system: DrillString, path: SpeedPath
+) -> None:
+    """The small torsional orbit near the closed-form Hopf WOB: it closes in simulation, and
+    its monodromy (the slip segment's sensitivity) is the simulated one-period map."""
+    seed = held_hopf_seed(system, path)
+    assert 0.98 * hopf_wob(system, path.fixed) < seed.p < hopf_wob(system, path.fixed)
+    orbit = TorsionalProblem(system, path).orbit(seed.u, seed.p)
+    point = orbit.point
+    assert isinstance(point, SpeedPoint)
+    x0 = orbit.section_state
+    assert np.max(np.abs(_slip_map(system, x0, orbit.period, point) - x0)) < 1e-9
+    numeric = _difference_jacobian(system, x0, orbit.period, point)
+    scale = np.max(np.abs(orbit.monodromy))
+    assert np.max(np.abs(orbit.monodromy - numeric)) <= 1e-7 * scale
+    eigenvalues = np.linalg.eigvals(numeric)
+    eigenvalues = eigenvalues[np.argsort(-np.abs(eigenvalues))]
+    # subcritical, as for the open loop: the orbit below the Hopf WOB is unstable
+    assert abs(orbit.multipliers[0]) > 1.0 and not orbit.stable
+    assert orbit.multipliers[0] == pytest.approx(eigenvalues[0], abs=1e-6)

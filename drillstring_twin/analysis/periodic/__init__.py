@@ -10,6 +10,7 @@ finds the stable stick-slip window (F2, GR-SL).
 from .branches import (
     Seed,
     grazing_seed,
+    held_hopf_seed,
     hopf_seed,
     orbit_continuation_options,
     simulation_seed,
@@ -67,6 +68,7 @@ __all__ = [
     "TorsionalProblem",
     "grazing_point",
     "grazing_seed",
+    "held_hopf_seed",
     "hopf_seed",
     "orbit_continuation_options",
     "simulation_seed",

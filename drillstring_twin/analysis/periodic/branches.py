@@ -18,13 +18,16 @@ from ...model import (
     EventKind,
     HybridState,
     Mode,
+    ParameterError,
     Stepper,
     equilibrium_branch,
+    held_rotation,
     initial_state,
     rotating_state,
     sticking_state,
 )
 from ...model.layout import StateLayout
+from ...model.speed_equilibria import hopf_wob
 from ..continuation import (
     Branch,
     BranchPoint,
@@ -34,7 +37,14 @@ from ..continuation import (
     continuation,
 )
 from .segments import OrbitError, OrbitOptions, stick_command, stick_flow
-from .shooting import CommandPath, OrbitPath, StickSlipProblem, TorsionalProblem, check_path
+from .shooting import (
+    CommandPath,
+    OrbitPath,
+    SpeedPath,
+    StickSlipProblem,
+    TorsionalProblem,
+    check_path,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -67,7 +77,47 @@ def hopf_seed(
         )
     h = hopf[0]
     q = system.friction_slope(h.speed, h.point.eps)
-    eigenvalues, vectors = np.linalg.eig(system.slip_matrix(q))
+    center = system.reduced(rotating_state(system, h.speed, h.point.ups).y)
+    return _small_torsional_orbit(system, path, options, center, q, h.value, amplitude)
+
+
+def held_hopf_seed(
+    system: DrillString,
+    path: SpeedPath,
+    options: OrbitOptions | None = None,
+    amplitude: float = 0.05,
+) -> Seed:
+    """As :func:`hopf_seed`, for a speed-driven string along ``eps`` at a fixed setpoint: the
+    held rotation loses stability at the closed-form WOB
+    :func:`~drillstring_twin.model.speed_equilibria.hopf_wob`."""
+    check_path(system, path)
+    if path.vary != "eps":
+        raise OrbitError("the closed loop's Hopf seed is computed along eps (fixed setpoint)")
+    value = hopf_wob(system, path.fixed)
+    if not math.isfinite(value):
+        raise OrbitError(f"no Hopf point at the setpoint {path.fixed:g}: no friction weakening")
+    point = path.point(value)
+    try:
+        rotation = held_rotation(system, point)
+    except ParameterError as error:
+        raise OrbitError(f"no held rotation at the Hopf point: {error}") from error
+    q = system.friction_slope(point.setpoint, point.eps)
+    center = system.reduced(rotation.state.y)
+    return _small_torsional_orbit(system, path, options, center, q, value, amplitude)
+
+
+def _small_torsional_orbit(
+    system: DrillString,
+    path: OrbitPath,
+    options: OrbitOptions | None,
+    center: FloatArray,
+    slope: float,
+    value: float,
+    amplitude: float,
+) -> Seed:
+    """The torsional orbit about the rotation ``center`` at the Hopf point ``value`` (friction
+    slope ``slope`` there), converged with its bit-speed amplitude fixed."""
+    eigenvalues, vectors = np.linalg.eig(system.slip_matrix(slope))
     index = int(np.argmax(np.where(eigenvalues.imag > 1e-9, eigenvalues.real, -np.inf)))
     omega = float(eigenvalues[index].imag)
     v = vectors[:, index]
@@ -75,13 +125,13 @@ def hopf_seed(
     # phase at the minimum of the bit speed: Re(v_b c) = -|v_b|
     direction = np.real(v * (-np.conj(v[bit]) / abs(v[bit]))) / abs(v[bit])
     m = direction.size
-    center = system.reduced(rotating_state(system, h.speed, h.point.ups).y)
+    speed = float(center[bit])
     problem = TorsionalProblem(system, path, options)
-    radius = amplitude * max(1.0, h.speed)
-    z = np.concatenate([center + radius * direction, [2.0 * math.pi / omega, h.value]])
+    radius = amplitude * max(1.0, speed)
+    z = np.concatenate([center + radius * direction, [2.0 * math.pi / omega, value]])
     for _ in range(20):
         lin = problem.linearise(z[: m + 1], float(z[-1]))
-        residual = np.append(lin.residual, z[bit] - (h.speed - radius))
+        residual = np.append(lin.residual, z[bit] - (speed - radius))
         if np.max(np.abs(residual)) < 1e-10:
             start_direction = np.concatenate([direction, [0.0, 0.0]])
             return Seed(z[: m + 1].copy(), float(z[-1]), start_direction)
@@ -89,7 +139,7 @@ def hopf_seed(
         amplitude_row[bit] = 1.0
         matrix = np.vstack([np.column_stack([lin.jacobian, lin.param_derivative]), amplitude_row])
         z = z + np.linalg.solve(matrix, -residual)
-    raise OrbitError(f"the small torsional orbit near H ({path.vary} = {h.value:.6g}) diverged")
+    raise OrbitError(f"the small torsional orbit near H ({path.vary} = {value:.6g}) diverged")
 
 
 def grazing_seed(torsional: BranchPoint, layout: StateLayout) -> Seed:

@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ...model import (
+    Commands,
     DrillString,
     EventKind,
     Mode,
@@ -328,7 +329,8 @@ class TorsionalProblem:
         MonitorEvent("GR-SL", "min_bit_speed", 0.0, terminal=True),
     )
 
-    def __init__(self, system: DrillString, path: CommandPath, options: OrbitOptions | None = None):
+    def __init__(self, system: DrillString, path: OrbitPath, options: OrbitOptions | None = None):
+        check_path(system, path)
         self.system = system
         self.path = path
         self.options = options or OrbitOptions()
@@ -353,8 +355,9 @@ class TorsionalProblem:
         self._last = evaluation
         return evaluation
 
-    def _phase_row(self, x0: FloatArray, point: OperatingPoint) -> FloatArray:
-        """Gradient of the bit acceleration ``w_b'`` (the section function)."""
+    def _phase_row(self, x0: FloatArray, point: Commands) -> FloatArray:
+        """Gradient of the bit acceleration ``w_b'`` (the section function; the drive acts on
+        the table only, so the bit's row needs no motor saturation)."""
         q = self.system.friction_slope(float(x0[self.layout.bit_speed]), point.eps)
         return np.asarray(self.system.slip_matrix(q)[self.layout.bit_speed])
 
@@ -372,8 +375,8 @@ class TorsionalProblem:
         jac[m, :m] = self._phase_row(x0, point)
         dparam = np.append(e.slip.param_sensitivity, 0.0)
         p_ = self.system.params
-        if self.path.vary == "ups":
-            dparam[m] = 0.0  # the table torque does not act on the bit directly
+        if self.path.vary != "eps":
+            dparam[m] = 0.0  # the drive's command does not act on the bit directly
         else:
             # d(eq. (4) friction)/d(eps): the friction coefficient at the bit speed
             speed = float(x0[self.layout.bit_speed])
