@@ -74,9 +74,6 @@ def kernel_state(system: DrillString, x: FloatArray, point: Commands) -> FloatAr
     return system.layout.kernel_state(x)
 
 
-_COMMAND_CODES = {OperatingPoint: (var.PARAM_UPS,), SpeedPoint: (var.PARAM_SETPOINT,)}
-
-
 def slip_segment(
     system: DrillString, x0: FloatArray, duration: float, point: Commands, param: int,
     max_step: float,
@@ -86,7 +83,8 @@ def slip_segment(
     if not math.isfinite(duration) or duration <= 0.0 or duration > 1e4:
         raise ValueError(f"slip duration {duration} is not a positive finite time")
     system.check_commands(point)
-    if param not in (var.PARAM_NONE, var.PARAM_EPS, *_COMMAND_CODES[type(point)]):
+    drive_code = var.PARAM_UPS if isinstance(point, OperatingPoint) else var.PARAM_SETPOINT
+    if param not in (var.PARAM_NONE, var.PARAM_EPS, drive_code):
         raise ValueError(f"no sensitivity {param} for a {system.drive_mode}-driven string")
     m = x0.size
     y = kernel_state(system, x0, point)
