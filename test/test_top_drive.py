@@ -309,3 +309,17 @@ def test_a_pipe_change_keeps_the_loop_and_the_setpoint(land: Rig) -> None:
     assert change_pipe_count(longer, moved, system).y.tolist() == state.y.tolist()
     with pytest.raises(ValueError, match="speed-driven state cannot become torque-driven"):
         change_pipe_count(system, state, DrillString(system.params))
+
+
+def test_the_reaction_gradient_spans_the_reduced_state(land: Rig) -> None:
+    system = speed_string(land, "z_torque")
+    point = speed_point(land, 80.0, 50e3)
+    y = held_rotation(system, point).state.y.copy()
+    gradient = system.reaction_gradient()
+    assert gradient.shape == (system.layout.reduced_size,)
+    assert np.all(gradient[system.layout.loop_slice] == 0.0)
+    dx = 1e-3 * np.arange(1.0, system.layout.reduced_size + 1.0)
+    moved = y.copy()
+    moved[system.layout.reduced_slice] += dx
+    change = system.reaction_torque(moved) - system.reaction_torque(y)
+    assert change == pytest.approx(float(gradient @ dx), rel=1e-12)

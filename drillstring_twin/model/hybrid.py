@@ -258,7 +258,7 @@ class DrillString:
 
     def reaction_gradient(self) -> FloatArray:
         """Gradient of the reaction torque ``tau_r`` (linear) in the reduced state."""
-        return kernel.reaction_gradient(self.kernel)
+        return kernel.reaction_gradient(self.kernel, self.kernel_loop)
 
     def bit_torque(self, y: FloatArray, mode: Mode, eps: float) -> float:
         """Torque on bit: the friction torque in slip (eq. (4)), the reaction in stick (eq. (8))."""

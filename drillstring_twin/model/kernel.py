@@ -170,9 +170,10 @@ def reaction_torque(y: FloatArray, system: KernelSystem) -> float:
     )
 
 
-def reaction_gradient(system: KernelSystem) -> FloatArray:
-    """Gradient of :func:`reaction_torque` (a linear function) in the reduced state."""
-    layout = layout_of(system)
+def reaction_gradient(system: KernelSystem, loop: LoopGains | None = None) -> FloatArray:
+    """Gradient of :func:`reaction_torque` (a linear function) in the reduced state (with the
+    speed loop's states, where it has no part, when ``loop`` is given)."""
+    layout = layout_of(system, loop)
     bit_link = layout.speeds - 1
     gradient = np.zeros(layout.reduced_size)
     gradient[bit_link] = system.link_stiffness[bit_link]

@@ -117,15 +117,6 @@ def stick_field(system: DrillString, x: FloatArray, point: Commands) -> FloatArr
     return system.reduced(system.vector_field(y, Mode.STICK, point))
 
 
-def reaction_gradient(system: DrillString) -> FloatArray:
-    """Gradient of the reaction torque ``tau_r`` (eq. (4)) in the reduced state, loop states
-    included (the model's gradient stops at the bit speed)."""
-    gradient = np.zeros(system.layout.reduced_size)
-    chain_part = system.reaction_gradient()
-    gradient[: chain_part.size] = chain_part
-    return gradient
-
-
 def stick_command(point: Commands) -> float:
     """The command the stick flow takes: the torque ``ups``, or the speed setpoint."""
     return point.ups if isinstance(point, OperatingPoint) else point.setpoint
@@ -144,7 +135,7 @@ class LinearStickFlow(ABC):
         self.inverse_modes = np.linalg.inv(modes)
         self._modal = bool(np.linalg.cond(modes) < 1e6)
         # tau_r = zeta_b w_r + beta_b (theta_r - theta_b) in stick (eq. (8)): w_b = 0
-        self.reaction_row = system.layout.stick_part(reaction_gradient(system))
+        self.reaction_row = system.layout.stick_part(system.reaction_gradient())
         self._reaction_modes = self.reaction_row @ modes
 
     def propagator(self, duration: float) -> FloatArray:

@@ -53,7 +53,6 @@ from .segments import (
     OrbitSegment,
     PeriodicOrbit,
     SlipSegment,
-    reaction_gradient,
     saltation_matrix,
     section_multipliers,
     slip_field,
@@ -170,7 +169,7 @@ class StickSlipProblem:
         self.layout = system.layout
         self.m = self.layout.reduced_size
         self.k = self.layout.stick_size  # u[k] is the slip time T1, u[k + 1] the stick time T2
-        self.reaction_gradient = reaction_gradient(system)  # of tau_r (eq. (4))
+        self.reaction_gradient = system.reaction_gradient()  # of tau_r (eq. (4))
         self._last: _StickSlipEvaluation | None = None
 
     @property
