@@ -536,7 +536,10 @@ def test_the_scenario_node_commands_speed_and_changes_parameters_on_simulated_ti
             return answered and bool(simulator.speeds) and simulator.speeds[-1] >= now[0] - 1e-9
 
         clock.publish(Clock(clock=Time(sec=0, nanosec=0)))
-        harness.spin_until(settled)  # the scenario started: the commands at time 0
+        # the scenario started (the commands at time 0) and has the fake's latched regime,
+        # whenever discovery delivers it: the clock stands still until then
+        harness.spin_until(lambda: settled() and bool(node.regime_changes))
+        assert node.regime_changes == [(0.0, "stick_slip")]
         for step in range(1, 31):  # 0.1 s of simulated time per step, one command tick each
             now[0] = step / 10.0
             clock.publish(Clock(clock=Time(sec=step // 10, nanosec=step % 10 * 100_000_000)))

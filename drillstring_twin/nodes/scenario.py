@@ -365,6 +365,11 @@ class ScenarioNode(Node):
             return
         self._publish_commands(t)
 
+    @property
+    def regime_changes(self) -> list[tuple[float, str]]:
+        """The regimes reported so far, with the profile time each arrived (a copy)."""
+        return list(self._changes)
+
     def _on_regime(self, message: String) -> None:
         if self.finished or message.data == self._latest_regime:
             return
