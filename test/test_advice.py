@@ -405,6 +405,13 @@ def test_twin_model_check_names_every_differing_field(shipped: BoundaryLibrary) 
         "new_field: twin 1.0, unknown to the advisor",
     )
     assert UNKNOWN_TWIN_MODEL.summary() == "unknown" and not UNKNOWN_TWIN_MODEL.matches
+    assert twin_model_check(published() | {"drive_mode": "'torque'"}, "sim", SCALE, shipped
+                            ).matches
+    speed = twin_model_check(published() | {"drive_mode": "'speed'"}, "sim", SCALE, shipped)
+    assert speed.differences == (
+        "drive_mode: the twin is driven by 'speed' (a top drive's speed loop), the advice is "
+        "for the torque-driven model",
+    )
 
 
 def _observe(tracker: PipeCountTracker, counts: list[int]) -> list[bool]:

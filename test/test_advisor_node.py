@@ -451,6 +451,25 @@ def test_a_real_simulator_on_other_parameters_is_caught_end_to_end(
     assert not said("other model parameters")
 
 
+def test_a_speed_driven_twin_gets_no_torque_advice(ros: Harness, shipped: str) -> None:
+    """The advice is for the torque-driven model: a twin on its top drive's speed loop is
+    an error naming the drive, with no recommendation (closed-loop advice: issue 12)."""
+    simulator = SimulatorNode(context=ros.context, parameter_overrides=[
+        Parameter(k, value=v) for k, v in {
+            "drive_mode": "speed", "initial_surface_speed_rad_s": 5.0,
+            "publish_rate_hz": 20.0, "real_time_factor": 1.0,
+        }.items()
+    ])
+    ros.add(simulator)
+    simulator.start()
+    advisor = ros.advisor(boundaries_path=shipped)
+    ros.spin_until(lambda: advisor.advice is not None and "drive_mode" in advisor.advice.message,
+                   timeout=30.0)
+    assert advisor.advice is not None and advisor.advice.level is Level.ERROR
+    assert "the twin is driven by 'speed'" in advisor.advice.message
+    assert advisor.advice.recommendation is None and advisor.advice.region == "unknown"
+
+
 # -- start-up values ----------------------------------------------------------------------
 @pytest.mark.parametrize(("override", "expected"), [
     ("boundaries_path:=", "invalid arguments"),  # an empty value: rcl refuses to parse it

@@ -487,7 +487,7 @@ def test_model_parameters_status_carries_every_parameter_in_force(ros: Harness) 
         f.name: repr(getattr(group, f.name))
         for group in (ModelParameters(), SIScale())
         for f in fields(group)
-    }
+    } | {"drive_mode": repr("torque")}
 
     def model_status() -> dict[str, str]:
         count = len(ros.diagnostics)

@@ -23,6 +23,10 @@ from ..model.pipes import pipe_count
 UNCHECKED_FIELDS = ("n_pipes",)
 """Model fields the comparison leaves out: the pipe count follows the joint names."""
 
+DRIVE_MODE_FIELD = "drive_mode"
+"""Published beside the parameters: the twin's drive. The advice (the paper's maps) is for
+a torque-driven twin; a speed-driven one is a difference (closed-loop advice: issue 12)."""
+
 Values = Mapping[str, int | float]
 
 
@@ -83,7 +87,8 @@ def check_twin_model(
     ``references`` maps a label (``"advisor"``, ``"boundary files"``) to the values it
     assumes (:func:`model_values`); a field a reference lacks is not compared with it.
     Every field of the first reference must be published; a published field that no
-    reference knows (besides :data:`UNCHECKED_FIELDS`) is a difference too.
+    reference knows (besides :data:`UNCHECKED_FIELDS`) is a difference too, and so is a
+    published :data:`DRIVE_MODE_FIELD` other than ``'torque'``.
     """
     differences: list[str] = []
     expected = next(iter(references.values()), {})
@@ -93,6 +98,13 @@ def check_twin_model(
     known = {name for values in references.values() for name in values}
     for name, text in published.items():
         if name in UNCHECKED_FIELDS:
+            continue
+        if name == DRIVE_MODE_FIELD:
+            if text != repr("torque"):
+                differences.append(
+                    f"drive_mode: the twin is driven by {text} (a top drive's speed loop), "
+                    "the advice is for the torque-driven model"
+                )
             continue
         if name not in known:
             differences.append(f"{name}: twin {text}, unknown to the advisor")

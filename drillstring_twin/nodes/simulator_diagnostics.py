@@ -191,7 +191,8 @@ class DiagnosticsReport:
         )
 
     def _model(self, snap: Snapshot) -> DiagnosticStatus:
-        values = snap.simulation.settings.model_values()
+        settings = snap.simulation.settings
+        values: dict[str, object] = {**settings.model_values(), "drive_mode": settings.drive.mode}
         return DiagnosticStatus(
             level=DiagnosticStatus.OK, name=f"{self.prefix}: {MODEL_STATUS_NAME}",
             message="model and SI-scale parameters in force", hardware_id=HARDWARE_ID,
