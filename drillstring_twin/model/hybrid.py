@@ -366,11 +366,7 @@ class DrillString:
         pipe[0] = self.chain.link_stiffness[0]
         pipe[table] = self.chain.link_damping[0]
         pipe[table + 1] = -self.chain.link_damping[0]
-        error = np.zeros(layout.reduced_size)  # gradient of the speed error
-        error[table] = -1.0
-        error[band] = -loop.impedance_gain
-        demand = loop.kp * error
-        demand[integral] += loop.ki
+        error, demand = self._loop_gradients()
         if motor_saturated:
             a[integral] = error - demand / loop.kp  # back-calculation: e + (tau_m - demand)/Kp
         else:
@@ -381,6 +377,34 @@ class DrillString:
         a[band] = pipe * loop.low_pass_rate
         a[band, slow] -= loop.low_pass_rate
         a[band, band] -= loop.low_pass_rate
+
+    def _loop_gradients(self) -> tuple[FloatArray, FloatArray]:
+        """Gradients in the reduced state of the speed error ``e`` and of the demanded torque
+        ``Kp e + Ki int e`` (both also grow with the setpoint, at rates 1 and ``Kp``)."""
+        self._require_loop("the speed loop's gradients")
+        loop, layout = self.kernel_loop, self.layout
+        assert loop is not None
+        error = np.zeros(layout.reduced_size)
+        error[layout.speeds] = -1.0
+        error[layout.loop + 2] = -loop.impedance_gain
+        demand = loop.kp * error
+        demand[layout.loop] += loop.ki
+        return error, demand
+
+    def demand_gradient(self) -> FloatArray:
+        """Gradient of the speed loop's demanded torque in the reduced state (its derivative
+        in the setpoint is ``Kp``)."""
+        return self._loop_gradients()[1]
+
+    def setpoint_forcing(self) -> FloatArray:
+        """``d(x')/d(setpoint)`` of the reduced flow while the motor follows the demand: the
+        demand's ``Kp`` on the table and the error's 1 in the integral."""
+        self._require_loop("the setpoint's forcing")
+        assert self.kernel_loop is not None
+        forcing = np.zeros(self.layout.reduced_size)
+        forcing[self.layout.speeds] = self.kernel.inv_inertia[0] * self.kernel_loop.kp
+        forcing[self.layout.loop] = 1.0
+        return forcing
 
     @property
     def stable_step(self) -> float:

@@ -72,8 +72,6 @@ GRAPH_WARNING_PERIOD_S = 10.0
 """The warning about a second simulator on the graph repeats at most this often."""
 
 
-
-
 class SimulatorNode(Node):
     """The real-time twin (node name ``drillstring_simulator``); see the module docstring.
 

@@ -17,7 +17,6 @@ from drillstring_twin.model import (
     Commands,
     DrillString,
     HybridState,
-    OperatingPoint,
     Stepper,
     ZenoError,
     change_pipe_count,
@@ -83,9 +82,7 @@ class Simulation:
     @property
     def drive_torque(self) -> float:
         """:attr:`drive_torque_nm` nondimensional (``ups`` when torque-driven)."""
-        if isinstance(self.point, OperatingPoint):
-            return self.point.ups
-        return self.system.motor_torque(self.state.y)
+        return self.system.drive_torque(self.state.y, self.point)
 
     def _commands(self) -> Commands:
         return self.settings.commands(self.surface_torque_nm, self.wob_n, self.surface_speed_rad_s)

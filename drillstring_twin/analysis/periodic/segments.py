@@ -283,16 +283,9 @@ class LoopStickFlow(LinearStickFlow):
         assert loop is not None
         self.max_torque = loop.max_torque
         self.kp = loop.kp
-        table, integral, band = layout.speeds, layout.loop, layout.loop + 2
-        forcing = np.zeros(layout.reduced_size)  # b: d(x')/d(setpoint)
-        forcing[table] = loop.kp * system.kernel.inv_inertia[0]
-        forcing[integral] = 1.0
-        demand_row = np.zeros(layout.reduced_size)  # demand = kp s + demand_row x
-        demand_row[table] = -loop.kp
-        demand_row[band] = -loop.kp * loop.impedance_gain
-        demand_row[integral] = loop.ki
-        self.forcing = layout.stick_part(forcing)
-        self.demand_row = layout.stick_part(demand_row)
+        self.forcing = layout.stick_part(system.setpoint_forcing())  # b: d(x')/d(setpoint)
+        # demand = kp s + demand_row x
+        self.demand_row = layout.stick_part(system.demand_gradient())
         self._forcing_modes = self.inverse_modes @ self.forcing
         self._demand_modes = self.demand_row @ self.modes
 
