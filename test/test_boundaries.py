@@ -191,7 +191,9 @@ def _rewrite(path: Path, change: Any, rehash: bool = True) -> None:
 @pytest.mark.parametrize(("change", "rehash", "error", "message"), [
     (lambda d: d["curves"]["BEB"]["ups"].__setitem__(3, 1.0), False, bf.BoundaryFileCorruptError,
      "content hash"),
-    (lambda d: d.__setitem__("version", 2), False, bf.BoundaryFormatError, "version 2"),
+    (lambda d: d.__setitem__("version", 3), False, bf.BoundaryFormatError, "version 3"),
+    (lambda d: d.__setitem__("version", 2), False, bf.BoundaryParameterMismatchError,
+     "speed-driven string"),
     (lambda d: d.__setitem__("format", "something.else"), False, bf.BoundaryFormatError, "not a"),
     (lambda d: d["model_parameters"].__setitem__("mu_sb", 0.81), True, bf.BoundaryHashError,
      "sha256"),

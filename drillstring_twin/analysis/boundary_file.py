@@ -138,7 +138,7 @@ def _optional(values: np.ndarray[Any, Any]) -> list[float | None]:
     return [float(v) if math.isfinite(v) else None for v in values]
 
 
-def _si_record(scale: SIScale) -> dict[str, float]:
+def si_record(scale: SIScale) -> dict[str, float]:
     return {
         "table_inertia_kg_m2": scale.table_inertia,
         "pipe_damping_n_m_s_per_rad": scale.pipe_damping,
@@ -181,7 +181,7 @@ def to_document(boundaries: Boundaries) -> dict[str, Any]:
             "fold": boundaries.params.zeta_rt + boundaries.params.zeta_rb,
         },
         "eps_range": [float(boundaries.eps_range[0]), float(boundaries.eps_range[1])],
-        "si_scale": _si_record(scale),
+        "si_scale": si_record(scale),
         "curves": curves,
         "missing_curves": list(boundaries.missing_curves),
         "complete": boundaries.complete,
@@ -219,9 +219,14 @@ def _pretty(value: Any, indent: int = 0) -> str:
 
 def write_boundaries(boundaries: Boundaries, path: str | Path) -> Path:
     """Write ``boundaries`` to ``path`` (atomically: a temporary file renamed into place)."""
+    return write_document(to_document(boundaries), path)
+
+
+def write_document(document: dict[str, Any], path: str | Path) -> Path:
+    """Write a boundary document to ``path`` atomically (a temporary file renamed)."""
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    text = _pretty(to_document(boundaries)) + "\n"
+    text = _pretty(document) + "\n"
     handle, temporary = tempfile.mkstemp(prefix=target.name, suffix=".tmp", dir=target.parent)
     try:
         with os.fdopen(handle, "w", encoding="ascii") as stream:
@@ -237,15 +242,21 @@ def write_boundaries(boundaries: Boundaries, path: str | Path) -> Path:
 # ---------------------------------------------------------------------------------------
 # Reading and validation
 # ---------------------------------------------------------------------------------------
-_INTERNAL_ERRORS = (
+INTERNAL_ERRORS = (
     ArithmeticError, LookupError, TypeError, ValueError, AttributeError, np.linalg.LinAlgError,
 )
 """What a model computation on damaged values may raise; the reader turns it into a
 :class:`BoundaryFileCorruptError` naming the field being read."""
 
 
-def _parse(source: Path) -> dict[str, Any]:
-    """The document of ``source`` after the format, version and content-hash checks."""
+DRIVE_OF_VERSION = {1: "torque", 2: "speed"}
+"""The drive mode each format version holds: version 1 the paper's torque-driven string,
+version 2 a string under a top-drive speed loop (:mod:`.speed_boundary_file`)."""
+
+
+def parse_document(source: Path, version: int = FORMAT_VERSION) -> dict[str, Any]:
+    """The document of ``source`` after the format, version and content-hash checks; a
+    file of the other drive mode is refused naming ``drive_mode``."""
     try:
         text = source.read_text(encoding="utf-8")
     except FileNotFoundError as error:
@@ -258,11 +269,17 @@ def _parse(source: Path) -> dict[str, Any]:
         raise BoundaryFileCorruptError(source, f"not valid JSON ({error})") from error
     if not isinstance(document, dict) or document.get("format") != FORMAT_NAME:
         raise BoundaryFormatError(source, f"not a {FORMAT_NAME} file", "format")
-    version = document.get("version")
-    if version != FORMAT_VERSION or isinstance(version, bool):
+    found = document.get("version")
+    if found != version or isinstance(found, bool):
+        if isinstance(found, int) and found in DRIVE_OF_VERSION:
+            raise BoundaryParameterMismatchError(
+                source, f"made for the {DRIVE_OF_VERSION[found]}-driven string (format version "
+                f"{found}); the {DRIVE_OF_VERSION[version]}-driven string needs version {version}",
+                "drive_mode",
+            )
         raise BoundaryFormatError(
-            source, f"format version {shown(version)}; this package reads version {FORMAT_VERSION}",
-            "version",
+            source, f"format version {shown(found)}; this package reads versions "
+            f"{sorted(DRIVE_OF_VERSION)}", "version",
         )
     recorded_hash = document.pop("content_sha256", None)
     if not isinstance(recorded_hash, str):
@@ -297,13 +314,13 @@ def read_boundaries(
     docstring).
     """
     source = Path(path)
-    document = _parse(source)
+    document = parse_document(source)
     reader = FieldReader()
     try:
         return _from_document(document, reader, source, expected, match_pipes)
     except FieldError as error:
         raise BoundaryFileCorruptError(source, str(error), error.field) from error
-    except _INTERNAL_ERRORS as error:
+    except INTERNAL_ERRORS as error:
         if isinstance(error, BoundaryFileError):
             raise
         problem = f"{reader.field}: unusable value ({type(error).__name__}: {error})"
@@ -320,7 +337,7 @@ def _differences(
     }
 
 
-def _parameters(reader: FieldReader, document: dict[str, Any], source: Path) -> ModelParameters:
+def read_parameters(reader: FieldReader, document: dict[str, Any], source: Path) -> ModelParameters:
     """The recorded model parameters, after their hash check."""
     record = reader.object(reader.get(document, "model_parameters"), "model_parameters")
     recorded_hash = reader.get(document, "model_parameters_sha256")
@@ -376,7 +393,7 @@ def _from_document(
     document: dict[str, Any], reader: FieldReader, source: Path,
     expected: ModelParameters | None, match_pipes: bool,
 ) -> Boundaries:
-    params = _parameters(reader, document, source)
+    params = read_parameters(reader, document, source)
     scale = records.si_scale(reader, document)
     _check_expected(source, params, expected, match_pipes)
     eps_range = records.eps_range(reader, document)

@@ -325,7 +325,7 @@ class Boundaries:
             for k, name in enumerate(STICK_SLIP_CURVES):
                 ups_margin = math.nan if ends is None else ups - ends[k]
                 found.append(
-                    Margin(name, ups_margin, _nearest_crossing(
+                    Margin(name, ups_margin, nearest_crossing(
                         samples.eps, samples.values(name), eps, ups
                     ))
                 )
@@ -338,7 +338,7 @@ class Boundaries:
             return eps - crossing if lo <= crossing <= hi else math.nan
         grid = np.linspace(lo, hi, 401)
         values = closed_form_torque(self.params, self.q_hopf, name, grid)
-        rough = _nearest_crossing(grid, values, eps, ups)
+        rough = nearest_crossing(grid, values, eps, ups)
         if math.isnan(rough):
             return math.nan
         target = eps - rough
@@ -350,7 +350,7 @@ class Boundaries:
         return eps - target
 
 
-def _nearest_crossing(grid: FloatArray, values: FloatArray, eps: float, ups: float) -> float:
+def nearest_crossing(grid: FloatArray, values: FloatArray, eps: float, ups: float) -> float:
     """``eps - e*`` for the crossing ``values(e*) = ups`` of the polyline nearest to ``eps``
     (NaN if none; NaN values, where the curve does not exist, never cross)."""
     diff = values - ups

@@ -27,7 +27,7 @@ import numpy as np
 from .hybrid import DrillString, HybridState, Mode, SpeedPoint
 from .kernel import friction_magnitude
 from .parameters import ParameterError
-from .stability import Equilibrium, hopf_friction_slope
+from .stability import Equilibrium, NoHopfError, hopf_friction_slope
 
 
 def initial_speed_state(system: DrillString, point: SpeedPoint, name: str) -> HybridState:
@@ -106,7 +106,7 @@ def held_sticking(system: DrillString, point: SpeedPoint) -> Equilibrium | None:
         loop_states = np.zeros(3)
     else:
         torque, saturated = loop.max_torque, True
-        if torque > system.params.mu_sb * point.eps:
+        if point.eps < sticking_wob(system):
             return None
         integral = torque / loop.ki if loop.ki > 0.0 else 0.0
         loop_states = np.array([integral, torque, 0.0])
@@ -136,14 +136,25 @@ def held_equilibria(system: DrillString, point: SpeedPoint) -> list[Equilibrium]
     return found
 
 
+def held_hopf_slope(system: DrillString) -> float:
+    """``q_H`` of the closed loop, or inf where the held rotation keeps its stability at
+    every friction slope (as under SoftTorque on some strings)."""
+    try:
+        return hopf_friction_slope(system)
+    except NoHopfError:
+        return math.inf
+
+
 def hopf_wob(system: DrillString, setpoint: float) -> float:
     """``eps_H(Omega)``: the weight on bit at which the held rotation at ``setpoint`` loses
-    stability, ``q_H exp(a Omega) / (a (mu_sb - mu_cb))`` (inf without friction weakening)."""
+    stability, ``q_H exp(a Omega) / (a (mu_sb - mu_cb))`` (inf without friction weakening
+    or without a Hopf point)."""
     p = system.params
     weakening = p.friction_decay * (p.mu_sb - p.mu_cb)
-    if weakening == 0.0:
+    q_hopf = held_hopf_slope(system)
+    if weakening == 0.0 or math.isinf(q_hopf):
         return math.inf
-    return hopf_friction_slope(system) * math.exp(p.friction_decay * setpoint) / weakening
+    return q_hopf * math.exp(p.friction_decay * setpoint) / weakening
 
 
 def motor_limit_wob(system: DrillString, setpoint: float) -> float:
@@ -155,3 +166,12 @@ def motor_limit_wob(system: DrillString, setpoint: float) -> float:
     p = system.params
     coefficient = p.mu_cb + (p.mu_sb - p.mu_cb) * math.exp(-p.friction_decay * setpoint)
     return (loop.max_torque - (p.zeta_rt + p.zeta_rb) * setpoint) / coefficient
+
+
+def sticking_wob(system: DrillString) -> float:
+    """The least weight on bit at which a stuck bit is held (at any setpoint above 0): the
+    motor's limit cannot break it away, ``max_torque <= mu_sb eps`` (eq. (8))."""
+    loop = system.loop
+    if loop is None:
+        raise ParameterError("the held sticking exists only for a speed-driven string")
+    return loop.max_torque / system.params.mu_sb

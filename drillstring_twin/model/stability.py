@@ -50,6 +50,15 @@ def hopf_test(system: DrillString, friction_slope: float) -> float:
     return float(np.max(complex_pairs.real))
 
 
+class NoHopfError(ParameterError):
+    """The rotation keeps its stability at every friction slope up to the search limit."""
+
+
+HOPF_SLOPE_LIMIT = 1e6
+"""The largest friction slope searched for a Hopf point (eq. (4) gives at most
+``eps (mu_sb - mu_cb) a``, far below it)."""
+
+
 @cache
 def _hopf_slope_cached(params: ModelParameters, loop: SpeedLoop | None) -> float:
     system = DrillString(params, loop)
@@ -58,8 +67,11 @@ def _hopf_slope_cached(params: ModelParameters, loop: SpeedLoop | None) -> float
         raise ParameterError("the constant rotation is unstable even without friction weakening")
     while hopf_test(system, high) < 0.0:
         high *= 2.0
-        if high > 1e6:
-            raise ParameterError("no Hopf bifurcation of the constant rotation was found")
+        if high > HOPF_SLOPE_LIMIT:
+            raise NoHopfError(
+                f"no Hopf bifurcation of the constant rotation up to the friction slope "
+                f"{HOPF_SLOPE_LIMIT:g}"
+            )
     return float(brentq(lambda q: hopf_test(system, q), low, high, xtol=REFINE_XTOL))
 
 
