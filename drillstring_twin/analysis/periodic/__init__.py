@@ -4,7 +4,8 @@ the public names of the modules below, in one place.
 A periodic orbit is a sequence of (mode, event) segments, as in COCO's hybrid toolbox.
 :mod:`.segments` integrates and records segments, :mod:`.shooting` states the shooting
 problems, :mod:`.branches` seeds and continues branches of orbits, and :mod:`.limits`
-finds the stable stick-slip window (F2, GR-SL).
+finds the stable stick-slip window (F2, GR-SL); :mod:`.speed_limits` the window of a
+speed-driven string at a fixed setpoint.
 """
 
 from .branches import (
@@ -46,8 +47,21 @@ from .shooting import (
     SweepParameter,
     TorsionalProblem,
 )
+from .speed_limits import (
+    SPEED_WINDOW_ABSENT,
+    SPEED_WINDOW_FAILED,
+    SPEED_WINDOW_OK,
+    SPEED_WINDOW_PARTIAL,
+    SpeedWindow,
+    speed_stick_slip_window,
+    speed_stick_slip_windows,
+)
 
 __all__ = [
+    "SPEED_WINDOW_ABSENT",
+    "SPEED_WINDOW_FAILED",
+    "SPEED_WINDOW_OK",
+    "SPEED_WINDOW_PARTIAL",
     "CommandPath",
     "LinearStickFlow",
     "LoopStickFlow",
@@ -61,6 +75,7 @@ __all__ = [
     "SlipSegment",
     "SpeedPath",
     "SpeedSweepParameter",
+    "SpeedWindow",
     "StickFlow",
     "StickSlipLimits",
     "StickSlipProblem",
@@ -73,6 +88,8 @@ __all__ = [
     "orbit_continuation_options",
     "simulation_seed",
     "slip_segment",
+    "speed_stick_slip_window",
+    "speed_stick_slip_windows",
     "stable_fold",
     "stick_flow",
     "stick_slip_branch",
