@@ -11,7 +11,9 @@ beyond the motor's limit above about 60 rpm on land_3000m), so the route of
    that the shooting problem corrects to a stable one-stick cycle. None: ``absent``.
 2. **Its lower end** (``f2``). A bisection in ``log eps`` (``_BISECTIONS`` halvings) for the
    lowest WOB where a run started on the lowest cycle found so far settles on a stable
-   cycle, then the branch is continued down from there to where its stable part ends: a
+   cycle. From there GR-SL (stick time 0) is first solved for directly (Newton with ``eps``
+   free), and taken when it converges below to a stable admissible orbit; otherwise the
+   branch is continued down to where its stable part ends: a
    fold where the cycles turn unstable (``F``, the F2 of Fig. 8), another loss of stability
    (``PD``, ``TR``, ``BP``, or ``stability`` when no special point was located), ``MS`` (the
    motor saturates inside the stick phase), or a terminal event of the one-stick cycle
@@ -30,7 +32,7 @@ beyond the motor's limit above about 60 rpm on land_3000m), so the route of
    the cost); ``grsl`` is set only when the stable branch itself ends at grazing.
 
 Along setpoints (:func:`speed_stick_slip_windows`) the lower end is extrapolated from the
-previous two setpoints; a run from the previous setpoint's cycle at 3 %, 10 % or 30 %
+previous two setpoints; a run from the previous setpoint's cycle at 3 %, 10 %, 30 % or 80 %
 above that prediction gives the start of the continuation down, without the bisection;
 when that fails the setpoint starts cold.
 """
@@ -74,7 +76,7 @@ _SEED_FRACTIONS = (1.0, 0.6, 0.35, 0.2, 0.1)  # of bounds (in log eps) tried for
 _BISECTIONS = 7  # halvings of the lower bracket (in log eps) before the continuation
 _RESTARTS = 3  # restarts below an event ending the stable one-stick branch (BA)
 _RESTART_STEP = 2e-3  # relative WOB below the event where the restart is simulated
-_WARM_MARGINS = (0.03, 0.1, 0.3)  # relative WOB above the predicted end tried warm
+_WARM_MARGINS = (0.03, 0.1, 0.3, 0.8)  # relative WOB above the predicted end tried warm
 
 
 class SpeedWindow(NamedTuple):
@@ -334,6 +336,49 @@ def _top(
     return end.value, f"top {end.kind}"
 
 
+def _grazing_below(
+    system: DrillString,
+    path: SpeedPath,
+    bounds: tuple[float, float],
+    cycle: _Cycle,
+    orbit_options: OrbitOptions | None,
+    max_iter: int = 10,
+) -> _End | None:
+    """GR-SL solved directly from the stable cycle ``cycle``: Newton on the cycle with its
+    stick time ``T2 = 0`` and ``eps`` free. Accepted only if it converges below ``cycle``
+    inside ``bounds`` to an admissible orbit that is still stable (not the grazing of the
+    unstable cycles beyond a fold); None otherwise (the caller then continues the branch)."""
+    problem = StickSlipProblem(system, path, orbit_options)
+    stick_time = problem.k + 1
+    z = np.append(cycle.point.state, cycle.point.param)
+    row = np.zeros(z.size)
+    row[stick_time] = 1.0
+    for _ in range(max_iter):
+        try:
+            lin = problem.linearise(z[:-1], float(z[-1]))
+        except (ArithmeticError, ValueError):
+            return None
+        residual = np.append(lin.residual, z[stick_time])
+        if not np.all(np.isfinite(residual)):
+            return None
+        if float(np.max(np.abs(residual))) <= 1e-9:
+            break
+        matrix = np.vstack([np.column_stack([lin.jacobian, lin.param_derivative]), row])
+        try:
+            z = z + np.linalg.solve(matrix, -residual)
+        except np.linalg.LinAlgError:
+            return None
+    else:
+        return None
+    eps = float(z[-1])
+    if not bounds[0] <= eps < cycle.point.param:
+        return None
+    analysis = problem.analyse(z[:-1], eps, lin)
+    if not analysis.admissible or count_unstable(analysis.spectrum, "multipliers"):
+        return None
+    return _End(eps, "GR-SL", cycle.point)
+
+
 def _lower(
     system: DrillString,
     path: SpeedPath,
@@ -347,6 +392,9 @@ def _lower(
     Where the one-stick branch ends at an event while stable (``BA``: the cycle changes its
     stick phase), a run from its last cycle just below the event may settle on another
     stable one-stick cycle; the search goes on from there (at most ``_RESTARTS`` times)."""
+    grazing = _grazing_below(system, path, bounds, start, orbit_options)
+    if grazing is not None:
+        return grazing, "GR-SL solved from the cycle above it"
     cycle = start
     for _ in range(_RESTARTS + 1):
         branch, problem = _stable_run(
