@@ -14,6 +14,9 @@
 - ``basins --n N --eps E --ups U [--grid NX NY] [--plot PNG] [--json FILE|-]``: basins of
   attraction on the slice of :mod:`.basins`.
 
+With ``--drive speed`` the first two work on the closed loop's maps in the (setpoint, WOB)
+plane of a rig and controller (:mod:`.cli_speed_regions`).
+
 Long runs print progress on standard error; Ctrl-C stops them, writes what was computed
 (marked as interrupted) and exits with 130. With ``--json -`` every human line goes to
 standard error.
@@ -58,6 +61,7 @@ from .boundaries import (
     plot_boundaries,
 )
 from .boundary_file import read_boundaries, write_boundaries
+from .cli_speed_regions import add_speed_arguments, run_speed_boundaries, run_speed_region
 from .parallel import Executor
 
 
@@ -76,26 +80,46 @@ def _executor(args: argparse.Namespace, local: str) -> Executor:
 def _boundaries_command(args: argparse.Namespace) -> str:
     parts = ["drillstring-twin boundaries --n", *(str(n) for n in args.n)]
     parts += ["--eps-range", f"{args.eps_range[0]:g}", f"{args.eps_range[1]:g}"]
-    parts += ["--samples", str(args.samples), "--out", args.out]
+    parts += ["--samples", str(args.samples or DEFAULT_STICK_SLIP_SAMPLES), "--out", args.out]
     if args.closed_form_only:
         parts.append("--closed-form-only")
-    if tuple(args.search_fractions) != DEFAULT_SEARCH_FRACTIONS:
+    if args.search_fractions and tuple(args.search_fractions) != DEFAULT_SEARCH_FRACTIONS:
         parts += ["--search-fractions", *(f"{f:g}" for f in args.search_fractions)]
     if args.plot:
         parts += ["--plot", args.plot]
     return " ".join(parts)
 
 
+SPEED_ONLY_FLAGS = (
+    ("--rig", "rig"), ("--controller", "controller"), ("--gain", "gain"),
+    ("--setpoint-rpm", "setpoint_rpm"), ("--wob-range-n", "wob_range_n"),
+    ("--speed-rad-s", "speed_rad_s"), ("--wob-n", "wob_n"),
+)
+
+
+def _torque_flags(args: argparse.Namespace, required: tuple[tuple[str, str], ...]) -> None:
+    """With ``--drive torque``: the torque-mode flags given, no speed-mode flag."""
+    for flag, name in SPEED_ONLY_FLAGS:
+        check(getattr(args, name, None) is None, flag, "only with --drive speed")
+    for flag, name in required:
+        check(getattr(args, name) is not None, flag, "required with --drive torque")
+
+
 def _run_boundaries(args: argparse.Namespace) -> int:
+    if args.drive == "speed":
+        return run_speed_boundaries(args)
+    _torque_flags(args, (("--n", "n"), ("--eps-range", "eps_range")))
     eps_range = check_increasing("--eps-range", args.eps_range)
-    fractions = check_increasing("--search-fractions", args.search_fractions)
+    fractions = check_increasing(
+        "--search-fractions", args.search_fractions or DEFAULT_SEARCH_FRACTIONS
+    )
     several = len(set(args.n)) > 1
     outputs = {n: _per_pipe_path(args.out, n, several, "--out") for n in args.n}
     plots = {}
     if args.plot:
         plots = {n: _per_pipe_path(args.plot, n, several, "--plot") for n in args.n}
     options = BoundaryOptions(
-        stick_slip_samples=args.samples,
+        stick_slip_samples=args.samples or DEFAULT_STICK_SLIP_SAMPLES,
         with_stick_slip=not args.closed_form_only,
         search_fractions=fractions,
     )
@@ -140,6 +164,9 @@ def _finite(value: float) -> float | None:
 
 
 def _run_region(args: argparse.Namespace) -> int:
+    if args.drive == "speed":
+        return run_speed_region(args)
+    _torque_flags(args, (("--file", "file"), ("--n", "n"), ("--eps", "eps"), ("--ups", "ups")))
     params = ModelParameters(n_pipes=args.n)
     sources = [read_boundaries(path, params, match_pipes=False) for path in args.file]
     boundaries = interpolate_boundaries(sources, args.n)
@@ -262,24 +289,24 @@ def register_cli(subparsers: Any, epilog: str = "") -> None:
         "boundaries", help="Fig. 8 curves H, F1, BEB, F2, GR-SL in the (eps, ups) plane",
         epilog=epilog, formatter_class=formatter,
     )
-    bound.add_argument("--n", type=positive_int, nargs="+", required=True, help="pipe counts")
-    bound.add_argument(
-        "--eps-range", type=non_negative_float, nargs=2, metavar=("A", "B"), required=True
-    )
+    bound.add_argument("--n", type=positive_int, nargs="+", help="pipe counts")
+    bound.add_argument("--eps-range", type=non_negative_float, nargs=2, metavar=("A", "B"),
+                       help="--drive torque: the eps range (required)")
     bound.add_argument(
         "--out", required=True, metavar="FILE",
-        help="boundary file (JSON); with several --n it must contain {n}",
+        help="boundary file (JSON); with several --n it must contain {n} (with several "
+        "--controller, {controller})",
     )
     bound.add_argument(
         "--plot", metavar="PNG", help="Fig. 8 with the regions shaded ({n} as for --out)"
     )
     bound.add_argument(
-        "--samples", type=positive_int, default=DEFAULT_STICK_SLIP_SAMPLES,
-        help=f"eps samples of F2 and GR-SL (default {DEFAULT_STICK_SLIP_SAMPLES})",
+        "--samples", type=positive_int,
+        help=f"eps samples of F2 and GR-SL (default {DEFAULT_STICK_SLIP_SAMPLES}); with "
+        "--drive speed, setpoint samples (default: the shipped map's)",
     )
     bound.add_argument(
         "--search-fractions", type=positive_float, nargs=2, metavar=("A", "B"),
-        default=list(DEFAULT_SEARCH_FRACTIONS),
         help="search F2/GR-SL for ups in [A, B] x mu_sb eps (default 0.6 1.2)",
     )
     bound.add_argument(
@@ -292,16 +319,18 @@ def register_cli(subparsers: Any, epilog: str = "") -> None:
         help="mark a test point on the plot (repeatable)",
     )
     _add_parallel_options(bound)
+    add_speed_arguments(bound, region=False)
     bound.set_defaults(func=_run_boundaries)
 
     region = subparsers.add_parser(
         "region", help="region, coexisting attractors and margins at an operating point",
         epilog=epilog, formatter_class=formatter,
     )
-    region.add_argument("--file", nargs="+", required=True, help="boundary files")
-    region.add_argument("--n", type=positive_int, required=True, help="pipe count (interpolated)")
-    region.add_argument("--eps", type=non_negative_float, required=True)
-    region.add_argument("--ups", type=finite_float, required=True)
+    region.add_argument("--file", nargs="+", help="boundary files (--drive speed: one map; "
+                        "default the shipped one)")
+    region.add_argument("--n", type=positive_int, help="pipe count (interpolated)")
+    region.add_argument("--eps", type=non_negative_float, help="--drive torque: WOB")
+    region.add_argument("--ups", type=finite_float, help="--drive torque: surface torque")
     region.add_argument(
         "--verify", action="store_true",
         help="simulate from a proposed start for each attractor and report what it reaches",
@@ -310,6 +339,7 @@ def register_cli(subparsers: Any, epilog: str = "") -> None:
         "--json", type=json_target, nargs="?", const=STDOUT, metavar="FILE",
         help="the report as JSON: alone or '-' on standard output (only JSON), or to FILE",
     )
+    add_speed_arguments(region, region=True)
     region.set_defaults(func=_run_region)
 
     basins = subparsers.add_parser(

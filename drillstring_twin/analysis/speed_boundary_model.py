@@ -80,7 +80,8 @@ class SpeedWindowSamples:
         ``inf`` when stable to the top), or None where there is none.
 
         Linear between samples; where a sample and its neighbour disagree on existence the
-        nearer sample decides. Raises :class:`BoundaryCoverageError` outside the samples or
+        nearer sample decides, its lower end extended along the line through it and its
+        other neighbour. Raises :class:`BoundaryCoverageError` outside the samples or
         next to a sample that failed or was not computed.
         """
         grid = self.setpoint
@@ -103,7 +104,14 @@ class SpeedWindowSamples:
                 math.inf if np.isnan(tops).any() else (1.0 - weight) * tops[0] + weight * tops[1]
             )
             return float(lower), float(upper)
-        return self._sample_window(lo if setpoint - grid[lo] <= grid[hi] - setpoint else hi)
+        nearer, other = (lo, hi) if setpoint - grid[lo] <= grid[hi] - setpoint else (hi, lo)
+        window = self._sample_window(nearer)
+        beyond = nearer + (nearer - other)  # the nearer sample's neighbour on its far side
+        if window is None or not 0 <= beyond < grid.size or self.status[beyond] != SAMPLE_OK:
+            return window
+        # the window ends between the samples: extend the nearer pair's line to here
+        slope = (self.f2[nearer] - self.f2[beyond]) / (grid[nearer] - grid[beyond])
+        return float(self.f2[nearer] + slope * (setpoint - grid[nearer])), window[1]
 
     def _sample_window(self, index: int) -> tuple[float, float] | None:
         status = self.status[index]
@@ -196,6 +204,8 @@ class SpeedBoundaries:
             return math.nan
         if name == "TOP":
             return math.nan if math.isinf(window[1]) else window[1]
+        if name == "F2":
+            return window[0]
         values = samples.values(name)
         return float(np.interp(setpoint, samples.setpoint, values))
 
@@ -269,8 +279,13 @@ class SpeedBoundaries:
         setpoint, eps = self._check_point(setpoint, eps)
         if self.monostable(setpoint, eps):
             return setpoint
-        grid = np.linspace(*self.setpoint_range, _SEARCH_POINTS)
-        good = np.array([self.monostable(float(w), eps) for w in grid])
+        grid, curves = self._scan
+        good = (
+            (eps < np.fmin(curves["H"], curves["ML"]))
+            & (eps < curves["SAT"])
+            & ~((curves["F2"] < eps) & (eps < np.where(np.isnan(curves["TOP"]), np.inf,
+                                                           curves["TOP"])))
+        )
         if not good.any():
             return None
         nearest = float(grid[np.flatnonzero(good)[np.argmin(np.abs(grid[good] - setpoint))]])
@@ -279,18 +294,26 @@ class SpeedBoundaries:
     def margins(self, setpoint: float, eps: float) -> tuple[SpeedMargin, ...]:
         """Margins from ``(setpoint, eps)`` to every curve present (:class:`SpeedMargin`)."""
         setpoint, eps = self._check_point(setpoint, eps)
-        grid = np.linspace(*self.setpoint_range, _SEARCH_POINTS)
-        names: tuple[str, ...] = SPEED_CLOSED_FORM_CURVES
-        if self.stick_slip is not None:
-            names += SPEED_STICK_SLIP_CURVES
-        found = []
-        for name in names:
-            values = np.array([self._curve_or_nan(name, float(w)) for w in grid])
-            found.append(SpeedMargin(
+        grid, curves = self._scan
+        return tuple(
+            SpeedMargin(
                 name, eps - self._curve_or_nan(name, setpoint),
                 nearest_crossing(grid, values, setpoint, eps),
-            ))
-        return tuple(found)
+            )
+            for name, values in curves.items()
+            if name in SPEED_CLOSED_FORM_CURVES or self.stick_slip is not None
+        )
+
+    @cached_property
+    def _scan(self) -> tuple[FloatArray, dict[str, FloatArray]]:
+        """Every curve on a fine setpoint grid (NaN where it does not exist or the
+        stick-slip samples cannot answer), for the margins and the monostable edges."""
+        grid = np.linspace(*self.setpoint_range, _SEARCH_POINTS)
+        curves = {
+            name: np.array([self._curve_or_nan(name, float(w)) for w in grid])
+            for name in SPEED_CURVE_NAMES
+        }
+        return grid, curves
 
     def _curve_or_nan(self, name: str, setpoint: float) -> float:
         """The curve's WOB, NaN where the stick-slip samples cannot answer."""
