@@ -189,7 +189,8 @@ class BoundaryLibrary:
             try:
                 found = read_boundaries(file, params, match_pipes=False)
             except BoundaryFileError as error:
-                self.problems.append(str(error))
+                if error.field != "drive_mode" or not self.path.is_dir():
+                    self.problems.append(str(error))  # (a directory's speed maps are skipped)
                 continue
             if found.n_pipes in self.by_pipes:
                 self.problems.append(

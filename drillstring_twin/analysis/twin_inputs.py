@@ -7,6 +7,8 @@
 - :class:`PipeCountTracker`: the pipe count from the joint names of successive samples,
   which does not flip-flop when two twins publish on one topic (names alternating
   between pipe counts), and the number of publishers.
+- :func:`published_drive_mode` and :func:`speed_twin`: a speed-driven twin's rig, string,
+  SI scale and top drive from the same status, which pick its closed-loop map.
 """
 
 from __future__ import annotations
@@ -16,9 +18,11 @@ import math
 from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
+from typing import Any
 
-from ..model import ModelParameters, SIScale
+from ..model import ModelParameters, ParameterError, SIScale
 from ..model.pipes import pipe_count
+from ..model.top_drive import GAIN_NAMES, ControllerGains, TopDrive, check_controller
 
 UNCHECKED_FIELDS = ("n_pipes",)
 """Model fields the comparison leaves out: the pipe count follows the joint names."""
@@ -28,6 +32,13 @@ DRIVE_MODE_FIELD = "drive_mode"
 a torque-driven twin; a speed-driven one is a difference (closed-loop advice: issue 12)."""
 
 Values = Mapping[str, int | float]
+
+RIG_FIELD = "rig"
+TOP_DRIVE_PREFIX = "top_drive_"
+"""A speed-driven twin also publishes ``rig`` (its name, '' for none) and the top drive in
+force: ``top_drive_controller``, ``top_drive_<gain>`` (``GAIN_NAMES``),
+``top_drive_max_torque_nm`` and ``top_drive_speed_ramp_rad_s2``."""
+TOP_DRIVE_LIMITS = ("max_torque_nm", "speed_ramp_rad_s2")
 
 
 def model_values(params: ModelParameters, scale: SIScale | None = None) -> dict[str, int | float]:
@@ -211,3 +222,58 @@ class PipeCountTracker:
             f"{self.publishers} publishers on joint_states (two twins with one name?): "
             "the pipe count may come from either"
         ]
+
+
+def _literal(published: Mapping[str, str], name: str) -> object:
+    if name not in published:
+        raise ParameterError(f"{name}: not published by the twin")
+    try:
+        return ast.literal_eval(published[name])
+    except (ValueError, SyntaxError, TypeError, MemoryError, RecursionError):
+        raise ParameterError(f"{name}: twin value {published[name]!r} is not a literal") from None
+
+
+def published_drive_mode(published: Mapping[str, str]) -> str:
+    """The twin's drive mode (``torque`` when it publishes none: the paper's model)."""
+    if DRIVE_MODE_FIELD not in published:
+        return "torque"
+    mode = _literal(published, DRIVE_MODE_FIELD)
+    return mode if isinstance(mode, str) else repr(mode)
+
+
+@dataclass(frozen=True)
+class SpeedTwin:
+    """What a speed-driven twin runs: its closed-loop map's key, and its SI scale."""
+
+    rig_name: str
+    params: ModelParameters
+    scale: SIScale
+    top_drive: TopDrive
+
+
+def speed_twin(published: Mapping[str, str]) -> SpeedTwin:
+    """A speed-driven twin's rig, model, scale and top drive from its published status;
+    ParameterError naming the field that is missing or unusable."""
+
+    def number(name: str) -> Any:
+        value = _literal(published, name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParameterError(f"{name}: twin value {published[name]!r} is not a number")
+        return value
+
+    rig = _literal(published, RIG_FIELD)
+    if not isinstance(rig, str):
+        raise ParameterError(f"{RIG_FIELD}: twin value {published[RIG_FIELD]!r} is not a name")
+    try:
+        params = ModelParameters(**{f.name: number(f.name) for f in fields(ModelParameters)})
+        scale = SIScale(**{f.name: number(f.name) for f in fields(SIScale)})
+    except TypeError as error:
+        raise ParameterError(f"the twin's model parameters: {error}") from None
+    try:
+        controller = check_controller(_literal(published, TOP_DRIVE_PREFIX + "controller"))
+        gains = ControllerGains(**{n: number(TOP_DRIVE_PREFIX + n) for n in GAIN_NAMES})
+        limits = [number(TOP_DRIVE_PREFIX + n) for n in TOP_DRIVE_LIMITS]
+        top_drive = TopDrive(controller, gains, *limits)
+    except ParameterError as error:
+        raise ParameterError(f"the twin's top drive: {error}") from None
+    return SpeedTwin(rig, params, scale, top_drive)

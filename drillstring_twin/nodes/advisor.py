@@ -18,6 +18,10 @@ the changes of its level and region (:func:`~.advice_history.format_history`; bo
 recommendation on the command topics itself, moving towards it at most at the configured
 rates (on the node's clock: simulated time with ``use_sim_time``).
 
+A twin whose status says ``drive_mode`` ``'speed'`` is advised from its closed-loop map
+instead (:mod:`.advisor_speed`): the node then follows ``cmd/surface_speed`` and
+publishes ``advisor/recommended_surface_speed``.
+
 The model parameters, SI scales, command limits and initial commands have the simulator's
 names and defaults (:data:`~.simulator_settings.PARAMETER_SPECS`): load the same
 ``config/simulator.yaml`` with ``--params-file`` and both agree; the boundary files are
@@ -61,11 +65,17 @@ from drillstring_twin.analysis.advice import (
     twin_model_check,
 )
 from drillstring_twin.analysis.advice_history import ChangeHistory, format_history
-from drillstring_twin.analysis.twin_inputs import UNKNOWN_TWIN_MODEL, PipeCountTracker
+from drillstring_twin.analysis.speed_advice import SpeedAdvice, history_view
+from drillstring_twin.analysis.twin_inputs import (
+    UNKNOWN_TWIN_MODEL,
+    PipeCountTracker,
+    published_drive_mode,
+)
 from drillstring_twin.model import ModelParameters, ParameterError, Regime, SIScale
 from drillstring_twin.model.pipes import DiskNamesError
 from drillstring_twin.output import write_json
 
+from .advisor_speed import SPEED_SPECS, SpeedConfig, SpeedMode
 from .interface import (
     ADVISOR_NODE_NAME,
     ADVISORY_TOPIC,
@@ -78,6 +88,7 @@ from .interface import (
     RECOMMENDED_SURFACE_TORQUE_TOPIC,
     RECOMMENDED_WOB_TOPIC,
     REGIME_TOPIC,
+    SURFACE_SPEED_TOPIC,
     SURFACE_TORQUE_TOPIC,
     WOB_TOPIC,
 )
@@ -118,11 +129,11 @@ real-time factors) wakes nothing in between: DDS keeps the latest sample."""
 _MODEL_NAMES = tuple(f.name for f in fields(ModelParameters) if f.name != "n_pipes")
 _SCALE_NAMES = tuple(f.name for f in fields(SIScale))
 _LIMIT_NAMES = ("min_surface_torque_nm", "max_surface_torque_nm", "min_wob_n", "max_wob_n")
-_INITIAL_NAMES = ("initial_surface_torque_nm", "initial_wob_n")
+_INITIAL_NAMES = ("initial_surface_torque_nm", "initial_wob_n", "initial_surface_speed_rad_s")
 
 ADVISOR_SPECS: dict[str, ParameterSpec] = {
     name: replace(PARAMETER_SPECS[name], apply=Apply.NEXT_ADVISORY)
-    for name in _MODEL_NAMES + _SCALE_NAMES + _LIMIT_NAMES
+    for name in _MODEL_NAMES + _SCALE_NAMES + _LIMIT_NAMES + ("max_surface_speed_rad_s",)
 } | {
     name: replace(PARAMETER_SPECS[name], apply=Apply.START_UP) for name in _INITIAL_NAMES
 } | {
@@ -174,10 +185,10 @@ ADVISOR_SPECS: dict[str, ParameterSpec] = {
             "latest half; those between are counted)", 2, 1_000_000, apply=Apply.START_UP,
         ),
     )
-}
+} | SPEED_SPECS
 """Every parameter of the advisor node: the simulator's model, scale, limit and
 initial-command parameters (same specs; the initial commands at start-up only) and the
-advisor's own."""
+advisor's own (those for a speed-driven twin in :data:`.advisor_speed.SPEED_SPECS`)."""
 
 
 @dataclass(frozen=True)
@@ -195,6 +206,7 @@ class AdvisorConfig:
     auto_apply_rate_hz: float
     summary_json: str
     history_limit: int
+    speed: SpeedConfig
 
     @classmethod
     def from_values(cls, values: Mapping[str, Any]) -> AdvisorConfig:
@@ -219,6 +231,7 @@ class AdvisorConfig:
             settings, str(values["boundaries_path"]), initial, values["auto_apply"],
             values["torque_rate_limit_nm_s"], values["wob_rate_limit_n_s"],
             values["auto_apply_rate_hz"], values["summary_json"], values["history_limit"],
+            SpeedConfig.from_values(values),
         )
 
 
@@ -261,7 +274,9 @@ class AdvisorNode(Node):
         self.pipes = PipeCountTracker(PIPE_COUNT_WINDOW)
         self._twin_published: tuple[dict[str, str], str] | None = None
         self._twin_model = UNKNOWN_TWIN_MODEL
-        self._advice: Advice | None = None
+        self._advice: Advice | SpeedAdvice | None = None
+        self._speed: SpeedMode | None = None  # set while the twin is speed-driven
+        self._speed_seen: float | None = None  # the last cmd/surface_speed in torque mode
         self._dirty = False
         self._last_change_wall = -math.inf  # the last advisory made for a change
         self._last_apply_ns: int | None = None
@@ -283,6 +298,7 @@ class AdvisorNode(Node):
         self._wob_pub = self.create_publisher(Float64, WOB_TOPIC, COMMAND_QOS)
         self.create_subscription(Float64, SURFACE_TORQUE_TOPIC, self._on_torque, COMMAND_QOS)
         self.create_subscription(Float64, WOB_TOPIC, self._on_wob, COMMAND_QOS)
+        self.create_subscription(Float64, SURFACE_SPEED_TOPIC, self._on_speed, COMMAND_QOS)
         self.create_subscription(String, REGIME_TOPIC, self._on_regime, LATCHED_QOS)
         self.create_subscription(
             DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, DIAGNOSTICS_QOS
@@ -320,21 +336,17 @@ class AdvisorNode(Node):
         return library
 
     def _on_command(self, candidate: Command) -> None:
-        self._received += 1
+        self.count_command()
         reason = self._config.settings.command_refusal(candidate.surface_torque_nm, candidate.wob_n)
         if reason is not None:
             self._rejected = reason
-            self._rejections += 1
-            self._logger.warning(
-                f"command rejected: {reason}; assessing the last good command",
-                throttle_duration_sec=1.0,
-            )
+            self.reject_command(reason)
         elif candidate == self._command and self._rejected is None:
             return
         else:
             self._command, self._rejected = candidate, None
             self._command_source = "cmd topics"
-        self._changed()
+        self.changed()
 
     def _own_echo(self, axis: str, value: float) -> bool:
         """Whether ``value`` is the echo of a command this node published (its effect is
@@ -351,8 +363,18 @@ class AdvisorNode(Node):
             self._on_command(replace(self._command, surface_torque_nm=message.data))
 
     def _on_wob(self, message: Float64) -> None:
-        if not self._own_echo("wob", message.data):
+        if self._own_echo("wob", message.data):
+            return
+        if self._speed is not None:
+            self._speed.on_command(replace(self._speed.command, wob_n=message.data))
+        else:
             self._on_command(replace(self._command, wob_n=message.data))
+
+    def _on_speed(self, message: Float64) -> None:
+        if self._speed is not None:
+            self._speed.on_speed(message.data)
+        else:
+            self._speed_seen = message.data  # applies if the twin turns out speed-driven
 
     def _on_regime(self, message: String) -> None:
         if message.data not in {r.value for r in Regime}:
@@ -361,7 +383,7 @@ class AdvisorNode(Node):
             return
         if message.data != self._observed:
             self._observed = message.data
-            self._changed()
+            self.changed()
 
     def _on_diagnostics(self, message: DiagnosticArray) -> None:
         found = model_status_values(message)
@@ -370,9 +392,22 @@ class AdvisorNode(Node):
             self._check_twin_model()
 
     def _check_twin_model(self) -> None:
-        """Compare the twin's model parameters (if known) with the advisor's and its files'."""
+        """Compare the twin's model parameters (if known) with the advisor's and its files'
+        (a speed-driven twin: hand it to the speed mode)."""
         if self._twin_published is None:
             return
+        if published_drive_mode(self._twin_published[0]) == "speed":
+            if self._speed is None:
+                self._logger.info("the twin is speed-driven: closed-loop advice")
+                self._speed = SpeedMode(self, self._command.wob_n, self._command_source)
+                if self._speed_seen is not None:
+                    self._speed.on_speed(self._speed_seen)
+            if self._speed.observe_twin(*self._twin_published):
+                self.changed()
+            return
+        if self._speed is not None:
+            self._logger.info("the twin is torque-driven again")
+            self._speed = None
         check = twin_model_check(*self._twin_published, self._config.scale, self._library)
         if check == self._twin_model:
             return
@@ -383,7 +418,7 @@ class AdvisorNode(Node):
             self._logger.error(
                 f"the twin's model parameters ({check.source}) differ: {check.summary()}"
             )
-        self._changed()
+        self.changed()
 
     def _read_joint_states(self) -> None:
         self._sampler_executor.spin_once(timeout_sec=0.0)
@@ -391,7 +426,7 @@ class AdvisorNode(Node):
         if self.pipes.set_publishers(publishers):
             if publishers > 1:
                 self._logger.warning(f"{publishers} publishers on {JOINT_STATES_TOPIC}")
-            self._changed()
+            self.changed()
 
     def destroy_node(self) -> None:
         """Destroy the joint_states helper node too."""
@@ -415,9 +450,9 @@ class AdvisorNode(Node):
             self._logger.warning(conflict, throttle_duration_sec=10.0)
         if before is not None and self.pipes.pipe_count != before:
             self._logger.info(f"pipe count {before} -> {self.pipes.pipe_count}")
-        self._changed()
+        self.changed()
 
-    def _changed(self) -> None:
+    def changed(self) -> None:
         """Schedule an advisory (see the constructor)."""
         if self._dirty:
             return
@@ -434,9 +469,34 @@ class AdvisorNode(Node):
 
     # -- assessment and output -----------------------------------------------------------
     @property
-    def advice(self) -> Advice | None:
+    def advice(self) -> Advice | SpeedAdvice | None:
         """The latest advice published."""
         return self._advice
+
+    # -- what the speed mode uses (:mod:`.advisor_speed`) ---------------------------------
+    @property
+    def config(self) -> AdvisorConfig:
+        """The parameters in force."""
+        return self._config
+
+    def count_command(self) -> None:
+        """Count a command received."""
+        self._received += 1
+
+    def reject_command(self, reason: str) -> None:
+        """Count and log a rejected command."""
+        self._rejections += 1
+        self._logger.warning(f"command rejected: {reason}; assessing the last good command",
+                             throttle_duration_sec=1.0)
+
+    def publish_wob(self, wob_n: float) -> None:
+        """Publish a WOB command of this node's (its echo is ignored)."""
+        self._own["wob"].append(wob_n)
+        self._wob_pub.publish(Float64(data=wob_n))
+
+    def publish_recommended_wob(self, wob_n: float) -> None:
+        """Publish the recommended WOB."""
+        self._rec_wob_pub.publish(Float64(data=wob_n))
 
     def _heartbeat(self) -> None:
         """The 1 Hz advisory: the last assessment again (a pending change has its own)."""
@@ -448,12 +508,16 @@ class AdvisorNode(Node):
             self._dirty = False
         config = self._config
         advice = self._advice
-        if reassess or advice is None:
+        speed = self._speed
+        if speed is not None and (reassess or not isinstance(advice, SpeedAdvice)):
+            advice = speed.advise(self._observed)
+        elif reassess or not isinstance(advice, Advice):
             advice = advise(
                 self._library, self._twin_model, self.pipes, config.scale, config.settings,
                 self._command, self._observed, self._rejected,
             )
-        if self.history.observe(advice, self._twin_time_s):
+        recorded = history_view(advice) if isinstance(advice, SpeedAdvice) else advice
+        if self.history.observe(recorded, self._twin_time_s):
             text = f"advisory {advice.level.name}: {advice.message}"
             if advice.level <= Level.WARN:
                 self._logger.info(text)
@@ -462,12 +526,13 @@ class AdvisorNode(Node):
         self._advice = advice
         values = advice.key_values()
         values.update({
-            "command_source": self._command_source,
+            "command_source": self._command_source if speed is None else speed.command_source,
             "commands_received": str(self._received),
             "commands_rejected": str(self._rejections),
             "parameters_rejected": str(self._parameters_rejected),
             "auto_apply": "true" if config.auto_apply else "false",
-            "twin_model_parameters": self._twin_model.summary(),
+            "twin_model_parameters": self._twin_model.summary() if speed is None
+            else speed.twin_summary(),
             "joint_states_publishers": str(self.pipes.publishers),
             "joint_states_rejected": str(self.pipes.rejected),
             "pipe_count_conflicts": str(self.pipes.conflicts),
@@ -485,7 +550,10 @@ class AdvisorNode(Node):
         if reassess:
             self._last_change_wall = time.perf_counter()
         self.advisories += 1
-        if advice.recommendation is not None:
+        if isinstance(advice, SpeedAdvice):
+            assert speed is not None
+            speed.publish_recommendation(advice)
+        elif advice.recommendation is not None:
             target = advice.recommendation.command
             self._rec_torque_pub.publish(Float64(data=target.surface_torque_nm))
             self._rec_wob_pub.publish(Float64(data=target.wob_n))
@@ -512,6 +580,12 @@ class AdvisorNode(Node):
         if not config.auto_apply or advice is None or advice.recommendation is None:
             return
         period = 1.0 / config.auto_apply_rate_hz
+        if isinstance(advice, SpeedAdvice):
+            if self._speed is not None:
+                self._speed.auto_apply_step(
+                    advice, period if last is None else 1e-9 * (now_ns - last), period
+                )
+            return
         step = auto_apply_step(
             self._command, advice.recommendation.command,
             period if last is None else 1e-9 * (now_ns - last), period,
@@ -523,11 +597,10 @@ class AdvisorNode(Node):
             self._own["surface_torque"].append(step.surface_torque_nm)
             self._torque_pub.publish(Float64(data=step.surface_torque_nm))
         if step.wob_n != self._command.wob_n:
-            self._own["wob"].append(step.wob_n)
-            self._wob_pub.publish(Float64(data=step.wob_n))
+            self.publish_wob(step.wob_n)
         self._command, self._rejected = step, None
         self._command_source = "advisor (auto_apply)"
-        self._changed()
+        self.changed()
 
     # -- parameters ----------------------------------------------------------------------
     def _refuse_parameter(self, reason: str) -> None:
@@ -541,11 +614,13 @@ class AdvisorNode(Node):
         self._config = new
         if (new.params, new.boundaries_path) != (old.params, old.boundaries_path):
             self._library = self._load_library(new)
+        if new.boundaries_path != old.boundaries_path and self._speed is not None:
+            self._speed.load_library()
         if new.auto_apply != old.auto_apply:
             self._last_apply_ns = None
             self._logger.info(f"auto_apply {'on' if new.auto_apply else 'off'}")
         self._check_twin_model()
-        self._changed()
+        self.changed()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -38,6 +38,8 @@ setpoint, motor torque, saturation and the gains in force (speed mode)."""
 ADVISORY_TOPIC = "advisory"
 RECOMMENDED_SURFACE_TORQUE_TOPIC = "advisor/recommended_surface_torque"
 RECOMMENDED_WOB_TOPIC = "advisor/recommended_wob"
+RECOMMENDED_SURFACE_SPEED_TOPIC = "advisor/recommended_surface_speed"
+"""The advisor's recommended setpoint for a speed-driven twin (std_msgs/Float64, rad/s)."""
 
 def _reliable(depth: int, durability: DurabilityPolicy = DurabilityPolicy.VOLATILE) -> QoSProfile:
     """A reliable keep-last profile of ``depth``."""

@@ -322,16 +322,29 @@ class SimulatorSettings:
         """The model these settings run: torque-driven, or driven by the speed loop."""
         return DrillString(self.model, self.speed_loop)
 
-    def model_values(self) -> dict[str, int | float]:
+    def model_values(self) -> dict[str, int | float | str]:
         """Every model and SI-scale parameter in force, by its parameter name.
 
         The simulator publishes these in ``/diagnostics`` (status ``model parameters``,
         values as ``repr``) so that a consumer such as the advisor can check that it
         analyses the model the twin runs. With a rig they are the rig's derived values.
+        In speed mode they also hold the rig's name (``rig``, '' for none) and the top
+        drive in force: ``top_drive_controller``, every gain (``top_drive_<gain>``) and
+        ``top_drive_max_torque_nm``, ``top_drive_speed_ramp_rad_s2`` (never -1), which
+        select the advisor's closed-loop map.
         """
-        values: dict[str, int | float] = {}
+        values: dict[str, int | float | str] = {}
         for group in (self.model, self.scale):
             values.update({f.name: getattr(group, f.name) for f in fields(group)})
+        top = self.top_drive
+        if top is not None:
+            values["rig"] = self.rig.name if self.rig is not None else ""
+            values["top_drive_controller"] = top.controller
+            values.update({
+                f"top_drive_{f.name}": getattr(top.gains, f.name) for f in fields(top.gains)
+            })
+            values["top_drive_max_torque_nm"] = top.max_torque_nm
+            values["top_drive_speed_ramp_rad_s2"] = top.speed_ramp_rad_s2
         return values
 
     def operating_point(self, surface_torque_nm: float, wob_n: float) -> OperatingPoint:
