@@ -338,14 +338,15 @@ class _Point:
         )
         return all(self.b.monostable(*p) for p in points)
 
-    def setpoint_margin(self, w: float, e: float) -> float:
-        """The setpoint distance to the edge of monostable rotation at ``e`` (module doc)."""
+    def setpoint_edge(self, w: float, e: float) -> tuple[float | None, float]:
+        """At ``e``: the nearest setpoint of monostable rotation (``w`` inside; None if
+        none) and the signed distance to the region's edge along the setpoint (module doc)."""
         lo, hi = self.b.setpoint_range
         if self.b.monostable(w, e):
             edge = _nearest(lambda x: not self.b.monostable(x, e), w, lo, hi)
-            return math.inf if edge is None else abs(edge - w)
+            return w, math.inf if edge is None else abs(edge - w)
         edge = _nearest(lambda x: self.b.monostable(x, e), w, lo, hi)
-        return math.nan if edge is None else -abs(edge - w)
+        return edge, math.nan if edge is None else -abs(edge - w)
 
     def wob_margin(self, w: float, e: float) -> float:
         """``W_mono(w) - e`` (NaN where there is no monostable rotation at ``w``)."""
@@ -409,7 +410,7 @@ def recommend(
         return SpeedRecommendation(
             SpeedCommand(speed_si, wob_si), action, speed_si - command.surface_speed_rad_s,
             wob_si - command.wob_n,
-            scale.speed_to_si(point.setpoint_margin(target_w, target_e)),
+            scale.speed_to_si(point.setpoint_edge(target_w, target_e)[1]),
             scale.wob_to_si(point.wob_margin(target_w, target_e)),
         )
     except BoundaryCoverageError as error:
@@ -576,8 +577,7 @@ def assess(
             SpeedCurveMargin(m.curve, m.wob_margin_n(scale), m.speed_margin_rad_s(scale))
             for m in b.margins(w, e)
         )
-        mono_setpoint = b.monostable_rotation_setpoint(w, e)
-        setpoint_margin = point.setpoint_margin(w, e)
+        mono_setpoint, setpoint_margin = point.setpoint_edge(w, e)
         wob_margin = point.wob_margin(w, e)
     except (BoundaryCoverageError, ParameterError) as error:
         message = "; ".join([

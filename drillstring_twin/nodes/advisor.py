@@ -509,9 +509,10 @@ class AdvisorNode(Node):
         config = self._config
         advice = self._advice
         speed = self._speed
-        if speed is not None and (reassess or not isinstance(advice, SpeedAdvice)):
+        stale = reassess or not isinstance(advice, Advice if speed is None else SpeedAdvice)
+        if stale and speed is not None:
             advice = speed.advise(self._observed)
-        elif reassess or not isinstance(advice, Advice):
+        elif stale or advice is None:
             advice = advise(
                 self._library, self._twin_model, self.pipes, config.scale, config.settings,
                 self._command, self._observed, self._rejected,
