@@ -136,6 +136,16 @@ def test_the_advisory_of_a_speed_driven_twin(ros: Harness, tmp_path: Path) -> No
                                   lambda a: a["wob_n"] == "20000")
     assert advisory["region"] == "monostable_rotation"  # the node goes on after the rejections
     assert advisory["commands_rejected"] == "3" and advisor.advice is not None
+    for name, value, reason in (
+        ("speed_rate_limit_rad_s2", 0.0, "out of range"),
+        ("margin_speed_rad_s", -1.0, "out of range"),
+        ("max_surface_speed_rad_s", 1.0, "initial command: surface speed command 5.23599 rad/s "
+         "is above the limit 1 rad/s"),
+    ):
+        (result,) = advisor.set_parameters([Parameter(name, value=value)])
+        assert not result.successful and reason in result.reason, (name, result.reason)
+    (result,) = advisor.set_parameters([Parameter("margin_speed_rad_s", value=1.0)])
+    assert result.successful and advisor.config.speed.settings.margin_speed_rad_s == 1.0
 
 
 def test_a_map_for_another_controller_is_refused_naming_the_field(

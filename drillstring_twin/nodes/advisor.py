@@ -19,8 +19,7 @@ recommendation on the command topics itself, moving towards it at most at the co
 rates (on the node's clock: simulated time with ``use_sim_time``).
 
 A twin whose status says ``drive_mode`` ``'speed'`` is advised from its closed-loop map
-instead (:mod:`.advisor_speed`): the node then follows ``cmd/surface_speed`` and
-publishes ``advisor/recommended_surface_speed``.
+(:mod:`.advisor_speed`, on ``cmd/surface_speed`` and ``advisor/recommended_surface_speed``).
 
 The model parameters, SI scales, command limits and initial commands have the simulator's
 names and defaults (:data:`~.simulator_settings.PARAMETER_SPECS`): load the same
@@ -65,7 +64,7 @@ from drillstring_twin.analysis.advice import (
     twin_model_check,
 )
 from drillstring_twin.analysis.advice_history import ChangeHistory, format_history
-from drillstring_twin.analysis.speed_advice import SpeedAdvice, history_view
+from drillstring_twin.analysis.speed_advice import SpeedAdvice, SpeedCommand, history_view
 from drillstring_twin.analysis.twin_inputs import (
     UNKNOWN_TWIN_MODEL,
     PipeCountTracker,
@@ -336,11 +335,10 @@ class AdvisorNode(Node):
         return library
 
     def _on_command(self, candidate: Command) -> None:
-        self.count_command()
         reason = self._config.settings.command_refusal(candidate.surface_torque_nm, candidate.wob_n)
+        self.note_command(reason)
         if reason is not None:
             self._rejected = reason
-            self.reject_command(reason)
         elif candidate == self._command and self._rejected is None:
             return
         else:
@@ -371,10 +369,9 @@ class AdvisorNode(Node):
             self._on_command(replace(self._command, wob_n=message.data))
 
     def _on_speed(self, message: Float64) -> None:
+        self._speed_seen = message.data  # the setpoint if the twin turns out speed-driven
         if self._speed is not None:
             self._speed.on_speed(message.data)
-        else:
-            self._speed_seen = message.data  # applies if the twin turns out speed-driven
 
     def _on_regime(self, message: String) -> None:
         if message.data not in {r.value for r in Regime}:
@@ -399,9 +396,8 @@ class AdvisorNode(Node):
         if published_drive_mode(self._twin_published[0]) == "speed":
             if self._speed is None:
                 self._logger.info("the twin is speed-driven: closed-loop advice")
-                self._speed = SpeedMode(self, self._command.wob_n, self._command_source)
-                if self._speed_seen is not None:
-                    self._speed.on_speed(self._speed_seen)
+                self._speed = SpeedMode(self, self._command, self._command_source,
+                                        self._speed_seen)
             if self._speed.observe_twin(*self._twin_published):
                 self.changed()
             return
@@ -479,24 +475,18 @@ class AdvisorNode(Node):
         """The parameters in force."""
         return self._config
 
-    def count_command(self) -> None:
-        """Count a command received."""
+    def note_command(self, refusal: str | None) -> None:
+        """Count a command received, and a refused one (logged)."""
         self._received += 1
-
-    def reject_command(self, reason: str) -> None:
-        """Count and log a rejected command."""
-        self._rejections += 1
-        self._logger.warning(f"command rejected: {reason}; assessing the last good command",
-                             throttle_duration_sec=1.0)
+        if refusal is not None:
+            self._rejections += 1
+            self._logger.warning(f"command rejected: {refusal}; assessing the last good "
+                                 "command", throttle_duration_sec=1.0)
 
     def publish_wob(self, wob_n: float) -> None:
         """Publish a WOB command of this node's (its echo is ignored)."""
         self._own["wob"].append(wob_n)
         self._wob_pub.publish(Float64(data=wob_n))
-
-    def publish_recommended_wob(self, wob_n: float) -> None:
-        """Publish the recommended WOB."""
-        self._rec_wob_pub.publish(Float64(data=wob_n))
 
     def _heartbeat(self) -> None:
         """The 1 Hz advisory: the last assessment again (a pending change has its own)."""
@@ -532,8 +522,7 @@ class AdvisorNode(Node):
             "commands_rejected": str(self._rejections),
             "parameters_rejected": str(self._parameters_rejected),
             "auto_apply": "true" if config.auto_apply else "false",
-            "twin_model_parameters": self._twin_model.summary() if speed is None
-            else speed.twin_summary(),
+            "twin_model_parameters": (speed or self._twin_model).summary(),
             "joint_states_publishers": str(self.pipes.publishers),
             "joint_states_rejected": str(self.pipes.rejected),
             "pipe_count_conflicts": str(self.pipes.conflicts),
@@ -551,12 +540,13 @@ class AdvisorNode(Node):
         if reassess:
             self._last_change_wall = time.perf_counter()
         self.advisories += 1
-        if isinstance(advice, SpeedAdvice):
+        target = None if advice.recommendation is None else advice.recommendation.command
+        if isinstance(target, SpeedCommand):
             assert speed is not None
-            speed.publish_recommendation(advice)
-        elif advice.recommendation is not None:
-            target = advice.recommendation.command
+            speed.publish_setpoint(target.surface_speed_rad_s)
+        elif target is not None:
             self._rec_torque_pub.publish(Float64(data=target.surface_torque_nm))
+        if target is not None:
             self._rec_wob_pub.publish(Float64(data=target.wob_n))
 
     def report(self) -> str:

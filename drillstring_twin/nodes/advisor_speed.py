@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 from std_msgs.msg import Float64
 
+from drillstring_twin.analysis.advice import Command
 from drillstring_twin.analysis.speed_advice import (
     SpeedAdvice,
     SpeedAdviceSettings,
@@ -88,10 +89,14 @@ OWN_ECHOES = 1000
 class SpeedMode:
     """The advisor's state and outputs for a speed-driven twin (module docstring)."""
 
-    def __init__(self, node: AdvisorNode, wob_n: float, command_source: str) -> None:
+    def __init__(
+        self, node: AdvisorNode, torque_command: Command, command_source: str,
+        setpoint_seen: float | None,
+    ) -> None:
+        """Start from the torque mode's WOB and the last setpoint seen (if any)."""
         self._node = node
         self._logger = node.get_logger()  # type: ignore[no-untyped-call]
-        self.command = replace(node.config.speed.initial_command, wob_n=wob_n)
+        self.command = replace(node.config.speed.initial_command, wob_n=torque_command.wob_n)
         self.command_source = command_source
         self.rejected: str | None = None
         self.twin: SpeedTwin | None = None
@@ -102,6 +107,8 @@ class SpeedMode:
             Float64, RECOMMENDED_SURFACE_SPEED_TOPIC, LATCHED_QOS
         )
         self._speed_pub = node.create_publisher(Float64, SURFACE_SPEED_TOPIC, COMMAND_QOS)
+        if setpoint_seen is not None:
+            self.on_speed(setpoint_seen)
 
     def load_library(self) -> SpeedBoundaryLibrary:
         """(Re)load the closed-loop maps of ``boundaries_path``, logging the problems."""
@@ -129,7 +136,7 @@ class SpeedMode:
             )
         return True
 
-    def twin_summary(self) -> str:
+    def summary(self) -> str:
         """One line for the advisory's ``twin_model_parameters``."""
         if self.twin_problem is not None:
             return self.twin_problem
@@ -151,13 +158,12 @@ class SpeedMode:
     def on_command(self, candidate: SpeedCommand) -> None:
         """A new command from the topics: validated, then assessed (or rejected, logged)."""
         node = self._node
-        node.count_command()
         reason = node.config.speed.settings.command_refusal(
             candidate.surface_speed_rad_s, candidate.wob_n
         )
+        node.note_command(reason)
         if reason is not None:
             self.rejected = reason
-            node.reject_command(reason)
         elif candidate == self.command and self.rejected is None:
             return
         else:
@@ -174,12 +180,9 @@ class SpeedMode:
             self.command, observed_regime, self.rejected,
         )
 
-    def publish_recommendation(self, advice: SpeedAdvice) -> None:
-        """The recommended setpoint (and WOB, on the node's topic)."""
-        if advice.recommendation is not None:
-            target = advice.recommendation.command
-            self._rec_speed_pub.publish(Float64(data=target.surface_speed_rad_s))
-            self._node.publish_recommended_wob(target.wob_n)
+    def publish_setpoint(self, setpoint_rad_s: float) -> None:
+        """Publish the recommended setpoint (the node publishes the WOB)."""
+        self._rec_speed_pub.publish(Float64(data=setpoint_rad_s))
 
     def auto_apply_step(self, advice: SpeedAdvice, elapsed_s: float, period_s: float) -> None:
         """One rate-limited step of the commands towards the recommendation."""
