@@ -169,18 +169,24 @@ def test_a_map_for_another_controller_is_refused_naming_the_field(
     assert advisor.advice is not None and "soft_torque" in advisor.advice.source
 
 
+@pytest.mark.parametrize("maps", ["shipped", "synthetic"])
 def test_auto_apply_brings_the_twin_from_stick_slip_to_constant_rotation(
-    ros: Harness,
+    ros: Harness, tmp_path: Path, maps: str
 ) -> None:
-    """stiff_pi at 50 rpm and 50 kN from rest: stick-slip. The advisor on the shipped map,
-    with auto_apply switched on, changes the commands until the twin rotates steadily."""
-    if not SHIPPED_MAP.is_file():
+    """stiff_pi at 50 rpm and 50 kN from rest: stick-slip. The advisor on the shipped maps,
+    with auto_apply switched on, changes the commands until the twin rotates steadily.
+
+    ``synthetic``: the same on the maps of :mod:`test_speed_advice`, whose window at 50 rpm
+    starts at the measured F2 = 22.7 kN (the real twin decides whether that is right).
+    """
+    if maps == "shipped" and not SHIPPED_MAP.is_file():
         pytest.skip("shipped map missing")
+    directory = SHIPPED_MAP.parent if maps == "shipped" else write_maps(tmp_path / "maps")
     wob_rate, speed_rate, rate_hz = 1000.0, 0.2, 2.0
     ros.speed_twin()
     ros.simulate(1.0)
     advisor = ros.speed_advisor(
-        SHIPPED_MAP.parent, use_sim_time=True, auto_apply_rate_hz=rate_hz,
+        directory, use_sim_time=True, auto_apply_rate_hz=rate_hz,
         wob_rate_limit_n_s=wob_rate, speed_rate_limit_rad_s2=speed_rate,
     )
     for _ in range(120):  # up to 2 minutes of simulated time for stick-slip to show
