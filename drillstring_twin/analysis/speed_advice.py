@@ -311,8 +311,8 @@ def _nearest(
     return best
 
 
-class _Point:
-    """A map and the settings in the map's units, with the rules of :func:`recommend`."""
+class _Rules:
+    """The rules of :func:`recommend` on one map, the margins and limits in its units."""
 
     def __init__(self, boundaries: SpeedBoundaries, settings: SpeedAdviceSettings) -> None:
         self.b = boundaries
@@ -365,7 +365,7 @@ def recommend(
 
     A command qualifies when it is in monostable rotation and stays there with the WOB
     ``margin_wob_n`` higher and the setpoint ``margin_speed_rad_s`` lower or higher
-    (:meth:`_Point.qualifies`). If the command qualifies: hold. Else two candidates, each
+    (:meth:`_Rules.qualifies`). If the command qualifies: hold. Else two candidates, each
     changing one command only, within the limits and the map:
 
     - the nearest setpoint that qualifies at the same WOB (up or down);
@@ -376,25 +376,25 @@ def recommend(
     its fraction of what he runs, and neither unit decides. The smaller relative change
     wins; a tie keeps the WOB. Raises :class:`AdviceError` when neither qualifies.
     """
-    point = _Point(boundaries, settings)
-    scale = point.scale
+    rules = _Rules(boundaries, settings)
+    scale = rules.scale
     w = scale.speed_from_si(command.surface_speed_rad_s)
     e = scale.wob_from_si(command.wob_n)
     try:
-        if point.qualifies(w, e):
+        if rules.qualifies(w, e):
             target_w, target_e = w, e
         else:
-            speed = _nearest(lambda x: point.qualifies(x, e), w, *point.speed_limits)
-            wob = _nearest(lambda x: point.qualifies(w, x), e, *point.wob_limits)
+            speed = _nearest(lambda x: rules.qualifies(x, e), w, *rules.speed_limits)
+            wob = _nearest(lambda x: rules.qualifies(w, x), e, *rules.wob_limits)
             options = [
                 (_relative(x - w, w), 0, x, e) for x in [speed] if x is not None
             ] + [(_relative(x - e, e), 1, w, x) for x in [wob] if x is not None]
             if not options:
                 raise AdviceError(
                     "no setpoint (within 0 ... "
-                    f"{scale.speed_to_si(point.speed_limits[1]):.6g} rad/s) at this WOB and no "
-                    f"WOB (within {scale.wob_to_si(point.wob_limits[0]):.6g} ... "
-                    f"{scale.wob_to_si(point.wob_limits[1]):.6g} N) at this setpoint reaches "
+                    f"{scale.speed_to_si(rules.speed_limits[1]):.6g} rad/s) at this WOB and no "
+                    f"WOB (within {scale.wob_to_si(rules.wob_limits[0]):.6g} ... "
+                    f"{scale.wob_to_si(rules.wob_limits[1]):.6g} N) at this setpoint reaches "
                     "monostable rotation with the margins"
                 )
             _, _, target_w, target_e = min(options)
@@ -410,8 +410,8 @@ def recommend(
         return SpeedRecommendation(
             SpeedCommand(speed_si, wob_si), action, speed_si - command.surface_speed_rad_s,
             wob_si - command.wob_n,
-            scale.speed_to_si(point.setpoint_edge(target_w, target_e)[1]),
-            scale.wob_to_si(point.wob_margin(target_w, target_e)),
+            scale.speed_to_si(rules.setpoint_edge(target_w, target_e)[1]),
+            scale.wob_to_si(rules.wob_margin(target_w, target_e)),
         )
     except BoundaryCoverageError as error:
         raise AdviceError(f"cannot recommend a command: {error}") from error
@@ -425,13 +425,13 @@ def recommend_controller(
     unchanged (the one with the largest WOB margin ``W_mono - W``); None if none does."""
     best: tuple[float, str] | None = None
     for controller, boundaries in alternatives.items():
-        point = _Point(boundaries, settings)
-        w = point.scale.speed_from_si(command.surface_speed_rad_s)
-        e = point.scale.wob_from_si(command.wob_n)
+        rules = _Rules(boundaries, settings)
+        w = rules.scale.speed_from_si(command.surface_speed_rad_s)
+        e = rules.scale.wob_from_si(command.wob_n)
         try:
-            if not point.qualifies(w, e):
+            if not rules.qualifies(w, e):
                 continue
-            margin = point.wob_margin(w, e)
+            margin = rules.wob_margin(w, e)
         except (BoundaryCoverageError, ParameterError):
             continue
         if best is None or margin > best[0]:
@@ -570,15 +570,15 @@ def assess(
     lead += list(problems)
     w = scale.speed_from_si(command.surface_speed_rad_s)
     e = scale.wob_from_si(command.wob_n)
-    point = _Point(b, settings)
+    rules = _Rules(b, settings)
     try:
         region = b.region(w, e)
         margins = tuple(
             SpeedCurveMargin(m.curve, m.wob_margin_n(scale), m.speed_margin_rad_s(scale))
             for m in b.margins(w, e)
         )
-        mono_setpoint, setpoint_margin = point.setpoint_edge(w, e)
-        wob_margin = point.wob_margin(w, e)
+        mono_setpoint, setpoint_margin = rules.setpoint_edge(w, e)
+        wob_margin = rules.wob_margin(w, e)
     except (BoundaryCoverageError, ParameterError) as error:
         message = "; ".join([
             *lead, f"cannot assess {command.surface_speed_rad_s:.6g} rad/s, "
