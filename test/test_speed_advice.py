@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from drillstring_twin.analysis import speed_advice as sa
-from drillstring_twin.analysis.advice import Level
+from drillstring_twin.analysis.advice import BoundaryLibrary, Level
 from drillstring_twin.analysis.boundary_model import Provenance
 from drillstring_twin.analysis.speed_boundary_file import write_speed_boundaries
 from drillstring_twin.analysis.speed_boundary_model import SpeedBoundaries, SpeedWindowSamples
@@ -24,7 +24,13 @@ from drillstring_twin.analysis.twin_inputs import (
     published_drive_mode,
     speed_twin,
 )
-from drillstring_twin.model import ControllerName, ParameterError, SIScale, load_rig
+from drillstring_twin.model import (
+    ControllerName,
+    ModelParameters,
+    ParameterError,
+    SIScale,
+    load_rig,
+)
 from drillstring_twin.model.top_drive import TopDrive
 from drillstring_twin.nodes.resources import config_file
 from drillstring_twin.nodes.simulator_settings import SimulatorSettings, default_values
@@ -345,3 +351,15 @@ def test_advise_says_what_is_missing(tmp_path: Path) -> None:
     assert (history.level, history.region, history.command.wob_n) == (
         advice.level, advice.region, 50e3
     )
+
+
+def test_the_torque_library_skips_the_speed_maps_of_a_directory(tmp_path: Path) -> None:
+    """Shipped side by side with the torque files, the closed-loop maps are no problem of
+    the torque-driven advice (a speed map named as the file to use still is)."""
+    directory = write_maps(tmp_path / "boundaries", ("stiff_pi",))
+    torque_file = config_file("boundaries", "boundaries_n1.json")
+    (directory / torque_file.name).write_text(torque_file.read_text())
+    library = BoundaryLibrary(directory, ModelParameters())
+    assert library.problems == [] and library.pipe_counts == [1]
+    single = BoundaryLibrary(directory / "speed_land_3000m_n20_stiff_pi.json", ModelParameters())
+    assert len(single.problems) == 1 and "speed-driven" in single.problems[0]
