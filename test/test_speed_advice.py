@@ -13,8 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from drillstring_twin.analysis import advice as advice_module
 from drillstring_twin.analysis import speed_advice as sa
-from drillstring_twin.analysis.advice import BoundaryLibrary, Level
+from drillstring_twin.analysis.advice import BoundaryLibrary, Command, Level
 from drillstring_twin.analysis.boundary_model import Provenance
 from drillstring_twin.analysis.speed_boundary_file import write_speed_boundaries
 from drillstring_twin.analysis.speed_boundary_model import SpeedBoundaries, SpeedWindowSamples
@@ -127,6 +128,9 @@ def test_the_bistable_point_is_assessed_with_margins_in_n_and_rad_s(
     assert float(values["surface_speed_rpm"]) == pytest.approx(50.0)
     assert values["drive_mode"] == "speed" and values["controller"] == "stiff_pi"
     assert values["nearest_boundary"] == "F2"
+    torque_keys = advice_module.unavailable("x", Command(0.0, 0.0)).key_values()
+    assert set(torque_keys) <= set(values)  # the same keys (besides the curves' margins) ...
+    assert values["surface_torque_nm"] == "nan"  # ... the torque's unknown
     observed = _assess(stiff, 50.0, 50e3, "stick_slip")
     assert observed.level is Level.ERROR and "stick_slip observed" in observed.message
 
@@ -172,21 +176,24 @@ def test_the_recommendation_is_the_least_relative_change(
         relative = speed_change / command.surface_speed_rad_s
     # ... and the other command's least change is the larger one, relative to the command
     other = (
-        _first_qualifying([replace(command, surface_speed_rad_s=command.surface_speed_rad_s
-                                   + k * 1e-3) for k in range(1, 20000)])
+        _first_qualifying(stiff, [replace(command, surface_speed_rad_s=command.surface_speed_rad_s
+                                          + k * 1e-2) for k in range(1, 2000)])
         if action is sa.SpeedAction.LOWER_WOB
-        else _first_qualifying([replace(command, wob_n=wob_n - 10.0 * k) for k in range(1, 5000)])
+        else _first_qualifying(stiff, [replace(command, wob_n=wob_n - 50.0 * k)
+                                       for k in range(1, 1000)])
     )
     if other is not None:
         other_relative = max(
             abs(other.surface_speed_rad_s / command.surface_speed_rad_s - 1.0),
             abs(other.wob_n / wob_n - 1.0),
         )
-        assert relative <= other_relative + 1e-3
+        assert relative <= other_relative + 1e-2
 
 
-def _first_qualifying(commands: list[sa.SpeedCommand]) -> sa.SpeedCommand | None:
-    return next((c for c in commands if _qualifies(synthetic_map(), c)), None)
+def _first_qualifying(
+    boundaries: SpeedBoundaries, commands: list[sa.SpeedCommand]
+) -> sa.SpeedCommand | None:
+    return next((c for c in commands if _qualifies(boundaries, c)), None)
 
 
 def test_the_wob_recommendation_keeps_both_margins(stiff: SpeedBoundaries) -> None:

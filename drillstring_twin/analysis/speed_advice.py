@@ -57,6 +57,12 @@ DRIVE_MODE_FIELD = "drive_mode"
 SEARCH_POINTS = 201
 """Commands scanned along one axis for the nearest qualifying one (then bisected)."""
 _BISECTIONS = 40
+TORQUE_ONLY_KEYS = (
+    "surface_torque_nm", "monostable_rotation_torque_nm", "monostable_margin_nm",
+    "recommended_surface_torque_nm", "recommended_torque_change_nm", "recommended_margin_nm",
+)
+"""Advisory keys of the torque-driven advice that a speed-driven one has as NaN (so that
+both have the same keys, besides the curves' margins)."""
 
 
 class SpeedAction(StrEnum):
@@ -508,8 +514,11 @@ class SpeedAdvice:
             "recommended_controller": self.recommended_controller or "none",
             "boundaries": self.source,
             "interpolated": "false",
+            "interpolation_error_bound_nm": 0.0,
+            "interpolation_note": "",
             "problems": "; ".join(self.problems),
         })
+        values.update(dict.fromkeys(TORQUE_ONLY_KEYS, math.nan))
         return {key: f"{v:.9g}" if isinstance(v, float) else str(v) for key, v in values.items()}
 
 
