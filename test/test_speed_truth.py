@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from drillstring_twin.analysis.boundary_model import BoundaryCoverageError
 from drillstring_twin.analysis.speed_boundary_compute import (
     SHIPPED_SPEED_MAPS,
     speed_boundary_name,
@@ -30,6 +31,7 @@ from drillstring_twin.model import CONTROLLERS, SpeedPoint, load_rig, override_r
 
 ROOT = Path(__file__).resolve().parents[1]
 LINE_POINTS = 121  # where the regions along a line are looked up
+UNKNOWN = "unknown"
 MIN_RUN = 5  # samples of a region along the line for a point in its middle
 RUNS = SpeedRunSettings(duration_s=240.0)
 
@@ -66,15 +68,23 @@ def _sweep_points(boundaries: SpeedBoundaries) -> list[SpeedPoint]:
     speed_line = np.linspace(w_lo, w_hi, LINE_POINTS)
     points = [
         SpeedPoint(mid_setpoint, e) for e in _region_middles(
-            [boundaries.region(mid_setpoint, float(e)).name for e in eps_line], eps_line
+            [_region(boundaries, mid_setpoint, float(e)) for e in eps_line], eps_line
         )
     ]
     points += [
         SpeedPoint(w, fixed_eps) for w in _region_middles(
-            [boundaries.region(float(w), fixed_eps).name for w in speed_line], speed_line
+            [_region(boundaries, float(w), fixed_eps) for w in speed_line], speed_line
         )
     ]
-    return points
+    return [p for p in points if _region(boundaries, p.setpoint, p.eps) != UNKNOWN]
+
+
+def _region(boundaries: SpeedBoundaries, setpoint: float, eps: float) -> str:
+    """The region's name, or ``unknown`` where the map cannot answer."""
+    try:
+        return boundaries.region(setpoint, eps).name
+    except BoundaryCoverageError:
+        return UNKNOWN
 
 
 CASES = [

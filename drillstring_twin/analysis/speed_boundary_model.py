@@ -54,7 +54,9 @@ SPEED_REGION_RULES = {
     STICK_SLIP.value: "F2(Omega) < eps < TOP(Omega) (TOP null: to the top of the map), "
     "linear between setpoint samples",
     STICKING.value: "eps >= SAT = max_torque / mu_sb: the saturated motor holds a stuck bit",
-    "regions": "the set of attractors names the region, as for the torque-driven string",
+    "regions": "the set of attractors names the region, as for the torque-driven string; "
+    "where none of the three exists the map cannot answer (another attractor, outside this "
+    "analysis)",
 }
 """The rules above as text, recorded in every closed-loop boundary file."""
 
@@ -249,6 +251,13 @@ class SpeedBoundaries:
             found.add(STICK_SLIP)
         if eps >= self.curve_wob("SAT", setpoint):
             found.add(STICKING)
+        if not found:
+            raise BoundaryCoverageError(
+                f"no attractor this map knows of at setpoint {setpoint:g}, eps {eps:g}: the "
+                "held rotation is unstable and no stable one-stick cycle was found there; "
+                "another attractor (a cycle with several stick phases) is outside this "
+                "analysis"
+            )
         return frozenset(found)
 
     def region(self, setpoint: float, eps: float) -> Region:
@@ -257,8 +266,12 @@ class SpeedBoundaries:
         return Region(region_name(attractors), attractors)
 
     def monostable(self, setpoint: float, eps: float) -> bool:
-        """Whether constant rotation is the only attractor at ``(setpoint, eps)``."""
-        return self.attractors(setpoint, eps) == frozenset({ROTATION})
+        """Whether constant rotation is the only attractor at ``(setpoint, eps)`` (false
+        where the map cannot answer)."""
+        try:
+            return self.attractors(setpoint, eps) == frozenset({ROTATION})
+        except BoundaryCoverageError:
+            return False
 
     def monostable_rotation_wob(self, setpoint: float) -> float | None:
         """The largest WOB (just inside the edge) at or below which only constant rotation
