@@ -13,22 +13,24 @@ doubling PD.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..model import DrillString, ParameterError, equilibrium_branch
+from ..model import DrillString, HybridState, ParameterError, equilibrium_branch
 from ..output import save_figure
 from .continuation import Branch, Progress
 from .periodic import (
     CommandPath,
     OrbitError,
     OrbitOptions,
+    OrbitPath,
     Seed,
+    SpeedSweepParameter,
     SweepParameter,
     grazing_point,
     grazing_seed,
@@ -40,7 +42,20 @@ from .periodic import (
 
 FloatArray = NDArray[np.float64]
 
-DIAGRAM_POINT_TYPES = ("H", "F1", "BEB", "F2", "F", "GR-SL", "TR", "PD")
+DIAGRAM_POINT_TYPES = ("H", "F1", "BEB", "ML", "F2", "F", "GR-SL", "TR", "PD")
+"""ML (the motor limit, where the speed loop can no longer hold its setpoint) is found only
+under a speed loop (:mod:`.speed_bifurcation`)."""
+
+
+class PlotAxes(NamedTuple):
+    """Labels and scale factors of a diagram's picture (values drawn times the factor)."""
+
+    param_label: str
+    measure_label: str
+    title: str
+    param_factor: float
+    measure_factor: float
+    peak: bool = False  # draw the peak bit speed instead of the eq. (9) measure
 
 
 @dataclass(frozen=True)
@@ -52,6 +67,7 @@ class DiagramBranch:
     measure: FloatArray
     stable: NDArray[np.bool_]
     message: str = ""
+    peak: FloatArray | None = None  # peak bit speed per point, where computed
 
 
 @dataclass(frozen=True)
@@ -64,14 +80,16 @@ class DiagramPoint:
     measure: float
     branch: str
     refined: bool = True
+    peak: float | None = None  # peak bit speed, where computed
 
 
 @dataclass
 class BifurcationDiagram:
-    """All branches and special points of one path."""
+    """All branches and special points of one path of the torque-driven string
+    (:class:`~.speed_bifurcation.SpeedBifurcationDiagram` for a speed-driven one)."""
 
     n_pipes: int
-    vary: SweepParameter
+    vary: SweepParameter | SpeedSweepParameter
     fixed: float
     bounds: tuple[float, float]
     branches: list[DiagramBranch] = field(default_factory=list)
@@ -80,17 +98,28 @@ class BifurcationDiagram:
     interrupted: bool = False
     continuation_branches: dict[str, Branch] = field(default_factory=dict)
 
+    @property
+    def fixed_name(self) -> str:
+        """The command held fixed."""
+        return "ups" if self.vary == "eps" else "eps"
+
+    def axes(self) -> PlotAxes:
+        """How :func:`plot_diagram` draws the diagram (nondimensional)."""
+        return PlotAxes(
+            self.vary, "M_wb: mean bit speed, eq. (9)",
+            f"n = {self.n_pipes}, {self.fixed_name} = {self.fixed:g}", 1.0, 1.0,
+        )
+
     def point_values(self, kind: str) -> list[float]:
         """Parameter values of the special points of one type, ascending."""
         return sorted(p.value for p in self.points if p.type == kind)
 
     def to_json(self) -> dict[str, Any]:
         """The JSON document of the ``bifurcation`` command."""
-        fixed_name = "ups" if self.vary == "eps" else "eps"
         return {
             "n_pipes": self.n_pipes,
             "vary": self.vary,
-            fixed_name: self.fixed,
+            self.fixed_name: self.fixed,
             "range": list(self.bounds),
             "measure": "mean bit speed over a period, eq. (9) (nondimensional)",
             "branches": [
@@ -145,7 +174,8 @@ def _periodic_points(name: str, branch: Branch) -> list[DiagramPoint]:
     return points
 
 
-def _check_bounds(bounds: Sequence[float]) -> tuple[float, float]:
+def check_bounds(bounds: Sequence[float]) -> tuple[float, float]:
+    """The range of a diagram: two different finite numbers >= 0, ascending."""
     if len(bounds) != 2:
         raise ParameterError(f"the range must be two numbers, got {bounds}")
     low, high = sorted(float(b) for b in bounds)
@@ -166,11 +196,18 @@ def bifurcation_diagram(
     """The full one-parameter diagram of a path; Ctrl-C returns the part computed so far
     (``interrupted`` is then set)."""
     path = CommandPath(vary, fixed)
-    window = _check_bounds(bounds)
+    window = check_bounds(bounds)
     diagram = BifurcationDiagram(system.params.n_pipes, vary, path.fixed, window)
     try:
         _equilibria(system, path, window, diagram)
-        _orbits(system, path, window, diagram, orbit_options, progress)
+        marks = {p.type: p.value for p in diagram.points}
+        low, high = window
+        a, b = marks.get("BEB", low), marks.get("H", high)
+        # a simulated cycle is looked for between BEB and H (the window where it usually lives)
+        candidates = [float(np.clip(a + f * (b - a), low, high)) for f in (0.5, 0.3, 0.7)]
+        periodic_branches(
+            system, path, window, diagram, candidates, orbit_options, progress
+        )
     except KeyboardInterrupt:
         diagram.interrupted = True
         diagram.messages.append("interrupted")
@@ -199,14 +236,21 @@ def _equilibria(
         )
 
 
-def _orbits(
+def periodic_branches(
     system: DrillString,
-    path: CommandPath,
+    path: OrbitPath,
     window: tuple[float, float],
     diagram: BifurcationDiagram,
+    candidates: Sequence[float],
     orbit_options: OrbitOptions | None,
     progress: Progress | None,
+    also_simulate: bool = False,
+    simulation_start: Callable[[float], HybridState] | None = None,
 ) -> None:
+    """The torsional branch from H to GR-SL and the stick-slip branch from the grazing orbit,
+    recorded into ``diagram``. Without a grazing orbit (or with ``also_simulate``) also both
+    ways from a cycle simulated at the first of ``candidates`` that reaches one (from rest,
+    then from ``simulation_start(value)`` if given), unless it lies on a known branch."""
     seed: Seed | None = None
     try:
         torsional, problem = torsional_branch(
@@ -215,44 +259,86 @@ def _orbits(
     except OrbitError as error:
         diagram.messages.append(f"torsional oscillations: {error}")
     else:
-        _record(diagram, "torsional", torsional)
+        record_periodic(diagram, "torsional", torsional)
         grazing = grazing_point(torsional)
         if grazing is not None:
             seed = grazing_seed(grazing, problem.layout)
     if diagram.interrupted:
         return
-    seeds: list[Seed] = []
-    if seed is not None:
-        seeds.append(seed)
-    else:
+    if seed is None:
         diagram.messages.append("stick-slip: no grazing orbit; starting from a simulated cycle")
-        simulated = _simulated(system, path, diagram)
-        if simulated is not None:
-            seeds += [simulated, Seed(simulated.u, simulated.p, -simulated.direction)]
-        else:
-            diagram.messages.append("stick-slip: no stick-slip cycle found by simulation")
-    for index, start in enumerate(seeds):
-        branch, _ = stick_slip_branch(
-            system, path, window, start, orbit_options=orbit_options, progress=progress
-        )
-        _record(diagram, "stick_slip" if index == 0 else "stick_slip_2", branch)
-        if diagram.interrupted:
+    else:
+        _stick_slip(system, path, window, diagram, seed, orbit_options, progress)
+        if diagram.interrupted or not also_simulate:
             return
+    simulated = _simulated(system, path, candidates, simulation_start)
+    if simulated is None:
+        diagram.messages.append("stick-slip: no stick-slip cycle found by simulation")
+    elif _on_known_branch(diagram, simulated):
+        diagram.messages.append(
+            f"stick-slip: the cycle simulated at {path.vary} = {simulated.p:.6g} lies on the "
+            "branch from grazing"
+        )
+    else:
+        for start in (simulated, Seed(simulated.u, simulated.p, -simulated.direction)):
+            _stick_slip(system, path, window, diagram, start, orbit_options, progress)
+            if diagram.interrupted:
+                return
 
 
-def _simulated(system: DrillString, path: CommandPath, diagram: BifurcationDiagram) -> Seed | None:
-    """A simulated stick-slip cycle between BEB and H (the window where it usually lives)."""
-    marks = {p.type: p.value for p in diagram.points}
-    low, high = diagram.bounds
-    a, b = marks.get("BEB", low), marks.get("H", high)
-    for fraction in (0.5, 0.3, 0.7):
-        seed = simulation_seed(system, path, float(np.clip(a + fraction * (b - a), low, high)))
+def _stick_slip(
+    system: DrillString,
+    path: OrbitPath,
+    window: tuple[float, float],
+    diagram: BifurcationDiagram,
+    start: Seed,
+    orbit_options: OrbitOptions | None,
+    progress: Progress | None,
+) -> None:
+    """One stick-slip branch, named ``stick_slip``, ``stick_slip_2``, ... in order."""
+    branch, _ = stick_slip_branch(
+        system, path, window, start, orbit_options=orbit_options, progress=progress
+    )
+    count = sum(name.startswith("stick_slip") for name in diagram.continuation_branches)
+    record_periodic(diagram, "stick_slip" if count == 0 else f"stick_slip_{count + 1}", branch)
+
+
+def _on_known_branch(diagram: BifurcationDiagram, seed: Seed, tolerance: float = 1e-2) -> bool:
+    """Whether a stick-slip branch of ``diagram`` passes through the cycle ``seed``: its
+    period, interpolated between two points that bracket the seed's parameter, within
+    ``tolerance`` (relative)."""
+    period = float(seed.u[-2] + seed.u[-1])
+    for name, branch in diagram.continuation_branches.items():
+        if not name.startswith("stick_slip") or len(branch.points) < 2:
+            continue
+        params, periods = branch.params, branch.monitor("period")
+        for k in range(params.size - 1):
+            a, b = params[k], params[k + 1]
+            if min(a, b) <= seed.p <= max(a, b) and a != b:
+                known = periods[k] + (seed.p - a) / (b - a) * (periods[k + 1] - periods[k])
+                if abs(known - period) <= tolerance * period:
+                    return True
+    return False
+
+
+def _simulated(
+    system: DrillString,
+    path: OrbitPath,
+    candidates: Sequence[float],
+    start: Callable[[float], HybridState] | None,
+) -> Seed | None:
+    """The stick-slip cycle simulated at the first of ``candidates`` that reaches one."""
+    for value in candidates:
+        seed = simulation_seed(system, path, value)
+        if seed is None and start is not None:
+            seed = simulation_seed(system, path, value, start(value))
         if seed is not None:
             return seed
     return None
 
 
-def _record(diagram: BifurcationDiagram, name: str, branch: Branch) -> None:
+def record_periodic(diagram: BifurcationDiagram, name: str, branch: Branch) -> None:
+    """Add a periodic branch, its special points and its messages to ``diagram``."""
     diagram.continuation_branches[name] = branch
     diagram.branches.append(_periodic_branch(name, branch))
     points = _periodic_points(name, branch)
@@ -281,10 +367,13 @@ def plot_diagram(diagram: BifurcationDiagram, path: str | Path) -> Path:
         "rotation": "black", "sticking": "tab:blue", "stick_slip": "tab:green",
         "stick_slip_2": "tab:green", "torsional": "tab:red",
     }
+    look = diagram.axes()
+    x, y = look.param_factor, look.measure_factor
     figure, axes = plt.subplots(figsize=(9, 6))
     for branch in diagram.branches:
         if branch.param.size == 0:
             continue
+        height = branch.peak if look.peak and branch.peak is not None else branch.measure
         colour = colours.get(branch.name, "grey")
         breaks = np.nonzero(np.diff(branch.stable.astype(int)))[0] + 1
         starts = [0, *breaks.tolist()]
@@ -292,31 +381,29 @@ def plot_diagram(diagram: BifurcationDiagram, path: str | Path) -> Path:
         for start, end in zip(starts, ends, strict=True):
             stop = min(end + 1, branch.param.size)  # overlap one point to join the pieces
             axes.plot(
-                branch.param[start:stop], branch.measure[start:stop], color=colour,
+                x * branch.param[start:stop], y * height[start:stop], color=colour,
                 linestyle="-" if branch.stable[start] else "--", linewidth=1.6,
             )
         axes.plot([], [], color=colour, label=branch.name.replace("_", "-"))
     labelled: list[tuple[str, float, float]] = []
     span = max(1e-9, diagram.bounds[1] - diagram.bounds[0])
     for point in diagram.points:
-        axes.plot(point.value, point.measure, "o", color="black", markersize=4)
+        level = point.peak if look.peak and point.peak is not None else point.measure
+        axes.plot(x * point.value, y * level, "o", color="black", markersize=4)
         if any(
-            t == point.type and abs(v - point.value) < 1e-3 * span and abs(m - point.measure) < 0.05
+            t == point.type and abs(v - point.value) < 1e-3 * span and abs(m - level) < 0.05
             for t, v, m in labelled
         ):
             continue  # the same point on two branches (BEB): one label
-        labelled.append((point.type, point.value, point.measure))
+        labelled.append((point.type, point.value, level))
         axes.annotate(
-            point.type, (point.value, point.measure), textcoords="offset points",
+            point.type, (x * point.value, y * level), textcoords="offset points",
             xytext=(4, 6), fontsize=8,
         )
-    fixed_name = "ups" if diagram.vary == "eps" else "eps"
-    axes.set_xlabel(diagram.vary)
-    axes.set_ylabel("M_wb: mean bit speed, eq. (9)")
-    axes.set_title(
-        f"n = {diagram.n_pipes}, {fixed_name} = {diagram.fixed:g} (stable solid, unstable dashed)"
-    )
-    axes.set_xlim(*diagram.bounds)
+    axes.set_xlabel(look.param_label)
+    axes.set_ylabel(look.measure_label)
+    axes.set_title(f"{look.title} (stable solid, unstable dashed)")
+    axes.set_xlim(x * diagram.bounds[0], x * diagram.bounds[1])
     axes.legend(loc="best", fontsize=8)
     axes.grid(True, alpha=0.3)
     return save_figure(figure, path)

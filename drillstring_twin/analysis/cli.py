@@ -1,5 +1,11 @@
 """Command-line front end of the bifurcation analysis: ``bifurcation`` and ``reproduce``.
 
+``bifurcation`` draws the torque-driven string's diagram (``--drive torque``, the default:
+``--vary eps|ups``, nondimensional) or the diagram of a string under the top drive's speed
+loop (``--drive speed --controller NAME [--gain NAME=VALUE] [--rig FILE|NAME]``: ``--vary
+wob`` with ``--range`` in N and ``--fixed`` the setpoint in rad/s, or ``--vary speed`` with
+``--range`` in rad/s and ``--fixed`` the WOB in N; :mod:`.speed_bifurcation`).
+
 :func:`register_cli` adds both subcommands to the ``drillstring-twin`` parser; each sets
 ``func`` to a handler ``(args) -> exit code`` (0 done, 1 a target missed or nothing
 computed, 130 interrupted; bad arguments raise ``ParameterError``/``ValueError``).
@@ -16,10 +22,16 @@ from ..cli_args import (
     EXIT_FAILED,
     EXIT_INTERRUPTED,
     EXIT_OK,
-    add_sweep_arguments,
+    check,
     check_sweep,
+    json_target,
+    non_negative_float,
+    positive_float,
+    positive_int,
 )
-from ..model import DrillString, ModelParameters
+from ..cli_simulate import _string, _top_drive, gain_argument, rig_argument
+from ..model import CONTROLLERS, DRIVE_MODES, DrillString, ModelParameters
+from ..model.top_drive import GAIN_NAMES
 from ..output import ProgressLines, text_stream, write_json
 from .bifurcation import (
     PAPER_CASES,
@@ -29,6 +41,12 @@ from .bifurcation import (
     checked_value,
     plot_diagram,
 )
+from .periodic import SpeedPath
+from .speed_bifurcation import RPM_PER_RAD_S, SpeedBifurcationDiagram, speed_bifurcation_diagram
+
+TORQUE_VARY = ("eps", "ups")
+SPEED_VARY = ("wob", "speed")
+"""``--vary`` of ``bifurcation`` for each ``--drive``."""
 
 TOLERANCE_PERCENT = 1.0
 """Largest allowed difference from the paper for H, F1, BEB, F2 and GR-SL."""
@@ -53,17 +71,89 @@ def _summary(diagram: BifurcationDiagram, out: Any) -> None:
         print(f"  note: {message}", file=out)
 
 
+def _speed_summary(diagram: SpeedBifurcationDiagram, out: Any) -> None:
+    low, high = diagram.bounds
+    fixed = ", ".join(f"{key} = {value:.6g}" for key, value in diagram.fixed_si().items())
+    si_low, si_high = diagram.param_to_si(low), diagram.param_to_si(high)
+    unit = "N" if diagram.vary == "eps" else "rad/s"
+    print(
+        f"{diagram.rig}, n = {diagram.n_pipes}, {diagram.controller}, {fixed}; "
+        f"{diagram.vary} in [{si_low:g}, {si_high:g}] {unit} (nondimensional [{low:g}, {high:g}])",
+        file=out,
+    )
+    to_rpm = diagram.scale.speed_unit * RPM_PER_RAD_S
+    for point in diagram.points:
+        value = diagram.param_to_si(point.value)
+        where = (
+            f"WOB {value / 1e3:10.4f} kN" if diagram.vary == "eps"
+            else f"setpoint {value * RPM_PER_RAD_S:8.3f} rpm = {value:8.4f} rad/s"
+        )
+        peak = "" if point.peak is None else f"   peak {point.peak * to_rpm:7.2f} rpm"
+        note = "" if point.refined else "  (not refined: closest converged point)"
+        print(
+            f"  {point.type:<6} {where}   ({point.param} = {point.value:.6g})"
+            f"   mean bit speed {point.measure * to_rpm:7.2f} rpm{peak}   on {point.branch}{note}",
+            file=out,
+        )
+    for message in diagram.messages:
+        print(f"  note: {message}", file=out)
+
+
+def _speed_diagram(
+    args: argparse.Namespace, bounds: tuple[float, float]
+) -> SpeedBifurcationDiagram:
+    """The diagram of ``--drive speed``: SI arguments converted to the model's units."""
+    params, scale, rig = _string(args)
+    drive = _top_drive(args.controller or "stiff_pi", params, scale, rig, args.gain)
+    system = DrillString(params, drive.speed_loop(scale))
+    if args.vary == "wob":
+        path = SpeedPath("eps", scale.speed_from_si(args.fixed))
+        window = (scale.wob_from_si(bounds[0]), scale.wob_from_si(bounds[1]))
+    else:
+        path = SpeedPath("setpoint", scale.wob_from_si(args.fixed))
+        window = (scale.speed_from_si(bounds[0]), scale.speed_from_si(bounds[1]))
+    return speed_bifurcation_diagram(
+        system, path, window, scale, rig="paper string" if rig is None else rig.name,
+        progress=_progress(args.quiet),
+    )
+
+
 def _progress(quiet: bool) -> ProgressLines:
     return ProgressLines(not quiet, prefix="  ... ")
 
 
-def _run_bifurcation(args: argparse.Namespace) -> int:
-    bounds = check_sweep(args.range)
-    system = DrillString(ModelParameters(n_pipes=args.n))
-    diagram = bifurcation_diagram(
-        system, args.vary, args.fixed, bounds, progress=_progress(args.quiet)
+def _check_drive_flags(args: argparse.Namespace) -> None:
+    """``--vary`` must suit ``--drive``; the speed loop's flags only with ``--drive speed``."""
+    if args.drive == "speed":
+        check(
+            args.vary in SPEED_VARY, "--vary",
+            f"with --drive speed choose {' or '.join(SPEED_VARY)}, got {args.vary!r}",
+        )
+        return
+    check(
+        args.vary in TORQUE_VARY, "--vary",
+        f"with --drive torque choose {' or '.join(TORQUE_VARY)} (speed and wob need "
+        f"--drive speed), got {args.vary!r}",
     )
-    _summary(diagram, text_stream(args.json))
+    for flag, value in (("--rig", args.rig), ("--controller", args.controller),
+                        ("--gain", args.gain)):
+        check(value is None, flag, "only with --drive speed")
+
+
+def _run_bifurcation(args: argparse.Namespace) -> int:
+    _check_drive_flags(args)
+    bounds = check_sweep(args.range)
+    diagram: BifurcationDiagram
+    if args.drive == "speed":
+        speed_diagram = _speed_diagram(args, bounds)
+        _speed_summary(speed_diagram, text_stream(args.json))
+        diagram = speed_diagram
+    else:
+        system = DrillString(ModelParameters(n_pipes=args.n or 1))
+        diagram = bifurcation_diagram(
+            system, args.vary, args.fixed, bounds, progress=_progress(args.quiet)
+        )
+        _summary(diagram, text_stream(args.json))
     if args.json:
         write_json(diagram.to_json(), args.json)
     if args.plot:
@@ -139,8 +229,49 @@ def register_cli(subparsers: Any, epilog: str = "") -> None:
         help="one-parameter bifurcation diagram: equilibria, stick-slip and torsional cycles",
         epilog=epilog, formatter_class=formatter,
     )
-    add_sweep_arguments(bif, "write branches and points")
-    bif.add_argument("--plot", metavar="PNG", help="write the Fig. 4-style diagram")
+    bif.add_argument(
+        "--drive", choices=DRIVE_MODES, default="torque",
+        help="torque (default): the paper's torque-driven string, --vary eps|ups, all values "
+        "nondimensional; speed: the top drive's speed loop holds a setpoint, --vary wob|speed "
+        "in SI",
+    )
+    bif.add_argument(
+        "--rig", type=rig_argument, metavar="FILE|NAME",
+        help="--drive speed: the string of a rig file, or of a shipped rig by name "
+        "(land_3000m, paper); default: the paper's string with --n pipes",
+    )
+    bif.add_argument(
+        "--n", type=positive_int,
+        help="number of pipes (default 1; with --rig: overrides its pipe_elements)",
+    )
+    bif.add_argument(
+        "--controller", choices=CONTROLLERS, help="--drive speed: the speed loop (default stiff_pi)"
+    )
+    bif.add_argument(
+        "--gain", type=gain_argument, action="append", metavar="NAME=VALUE",
+        help=f"--drive speed: override one gain of the loop (repeatable; {', '.join(GAIN_NAMES)})",
+    )
+    bif.add_argument(
+        "--vary", choices=TORQUE_VARY + SPEED_VARY, required=True,
+        help="torque drive: eps or ups; speed drive: wob (--range in N, --fixed the setpoint "
+        "in rad/s) or speed (--range in rad/s, as simulate --speed-rad-s; --fixed the WOB in N)",
+    )
+    bif.add_argument(
+        "--fixed", type=positive_float, required=True,
+        help="value of the other command (speed drive: rad/s or N, see --vary)",
+    )
+    bif.add_argument(
+        "--range", type=non_negative_float, nargs=2, metavar=("A", "B"), required=True,
+        help="range of the swept command (speed drive: N or rad/s, see --vary)",
+    )
+    bif.add_argument(
+        "--json", type=json_target, metavar="FILE",
+        help="write branches and points ('-': stdout; speed drive: with SI values)",
+    )
+    bif.add_argument(
+        "--plot", metavar="PNG",
+        help="write the Fig. 4-style diagram (speed drive: peak bit speed in rpm)",
+    )
     bif.add_argument("--quiet", action="store_true", help="no progress on standard error")
     bif.set_defaults(func=_run_bifurcation)
 

@@ -22,12 +22,13 @@ from ...model import (
     Stepper,
     equilibrium_branch,
     held_rotation,
+    hopf_friction_slope,
     initial_state,
     rotating_state,
     sticking_state,
 )
 from ...model.layout import StateLayout
-from ...model.speed_equilibria import hopf_wob
+from ...model.speed_equilibria import hopf_wob, motor_limit_wob
 from ..continuation import (
     Branch,
     BranchPoint,
@@ -81,21 +82,59 @@ def hopf_seed(
     return _small_torsional_orbit(system, path, options, center, q, h.value, amplitude)
 
 
+def hopf_setpoint(system: DrillString, eps: float) -> float:
+    """``Omega_H(eps)``: the setpoint below which the held rotation at the weight on bit
+    ``eps`` is unstable, the inverse of
+    :func:`~drillstring_twin.model.speed_equilibria.hopf_wob`:
+    ``ln(eps a (mu_sb - mu_cb) / q_H) / a``. OrbitError where there is none: no friction
+    weakening, or ``Omega_H <= 0`` (the held rotation is stable at every setpoint)."""
+    p = system.params
+    weakening = p.friction_decay * (p.mu_sb - p.mu_cb)
+    if weakening <= 0.0:
+        raise OrbitError(f"no Hopf point at eps = {eps:g}: no friction weakening")
+    ratio = eps * weakening / hopf_friction_slope(system)
+    if ratio <= 1.0:
+        raise OrbitError(
+            f"no Hopf point at eps = {eps:g}: the held rotation is stable at every setpoint "
+            f"(the Hopf setpoint ln({ratio:.6g}) / a is not above 0)"
+        )
+    return math.log(ratio) / p.friction_decay
+
+
+def held_hopf_value(system: DrillString, path: SpeedPath) -> float:
+    """Where the held rotation on ``path`` loses stability (the closed-form Hopf WOB at a
+    fixed setpoint, or the Hopf setpoint at a fixed WOB); OrbitError where there is none or
+    where the motor cannot hold the rotation there."""
+    check_path(system, path)
+    if path.vary == "eps":
+        value = hopf_wob(system, path.fixed)
+        if not math.isfinite(value):
+            raise OrbitError(
+                f"no Hopf point at the setpoint {path.fixed:g}: no friction weakening"
+            )
+    else:
+        value = hopf_setpoint(system, path.fixed)
+    point = path.point(value)
+    limit = motor_limit_wob(system, point.setpoint)
+    if point.eps > limit:
+        raise OrbitError(
+            f"no Hopf point of the held rotation on this path: at {path.vary} = {value:.6g} "
+            f"(eps {point.eps:.6g}, setpoint {point.setpoint:.6g}) the motor cannot hold the "
+            f"setpoint (its limit is eps = {limit:.6g} there)"
+        )
+    return value
+
+
 def held_hopf_seed(
     system: DrillString,
     path: SpeedPath,
     options: OrbitOptions | None = None,
     amplitude: float = 0.05,
 ) -> Seed:
-    """As :func:`hopf_seed`, for a speed-driven string along ``eps`` at a fixed setpoint: the
-    held rotation loses stability at the closed-form WOB
-    :func:`~drillstring_twin.model.speed_equilibria.hopf_wob`."""
-    check_path(system, path)
-    if path.vary != "eps":
-        raise OrbitError("the closed loop's Hopf seed is computed along eps (fixed setpoint)")
-    value = hopf_wob(system, path.fixed)
-    if not math.isfinite(value):
-        raise OrbitError(f"no Hopf point at the setpoint {path.fixed:g}: no friction weakening")
+    """As :func:`hopf_seed`, for a speed-driven string along ``eps`` at a fixed setpoint or
+    along the setpoint at a fixed ``eps``: the held rotation loses stability at the closed
+    form :func:`held_hopf_value`."""
+    value = held_hopf_value(system, path)
     point = path.point(value)
     try:
         rotation = held_rotation(system, point)
@@ -224,15 +263,26 @@ def orbit_continuation_options(
 
 def torsional_branch(
     system: DrillString,
-    path: CommandPath,
+    path: OrbitPath,
     bounds: tuple[float, float],
     options: ContinuationOptions | None = None,
     orbit_options: OrbitOptions | None = None,
     progress: Progress | None = None,
 ) -> tuple[Branch, TorsionalProblem]:
-    """Torsional oscillations from the Hopf point until they graze ``w_b = 0`` (GR-SL)."""
+    """Torsional oscillations from the Hopf point in ``bounds`` (of the constant rotation, or
+    of the held rotation for a :class:`SpeedPath`) until they graze ``w_b = 0`` (GR-SL)."""
     problem = TorsionalProblem(system, path, orbit_options)
-    seed = hopf_seed(system, path, bounds, orbit_options)
+    if isinstance(path, SpeedPath):
+        value = held_hopf_value(system, path)
+        low, high = sorted(bounds)
+        if not low <= value <= high:
+            raise OrbitError(
+                f"the Hopf point of the held rotation ({path.vary} = {value:.6g}) is outside "
+                f"the range [{low:g}, {high:g}]"
+            )
+        seed = held_hopf_seed(system, path, orbit_options)
+    else:
+        seed = hopf_seed(system, path, bounds, orbit_options)
     branch = continuation(
         problem, seed.u, seed.p, PseudoArclength(), options or orbit_continuation_options(bounds),
         direction=seed.direction, name="torsional", progress=progress,
