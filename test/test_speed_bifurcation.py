@@ -125,6 +125,31 @@ def test_torsional_orbit_born_at_the_hopf_setpoint_closes_in_simulation(
     assert orbit.measure == pytest.approx(point.setpoint, rel=1e-9)
 
 
+def test_a_weak_motor_ends_the_held_rotation_and_holds_the_string_stuck(
+    rig: Rig, scale: SIScale
+) -> None:
+    """A 1000 N m motor at 10 rpm, 3-9 kN (H at 9.7 kN): the held rotation up to the motor
+    limit ML (5.2 kN), the stuck string from BEB (max torque = mu_sb eps, 8.0 kN) on; in
+    between the saturated motor turns the string below its setpoint; no cycle is found."""
+    weak = _string(rig, 1000.0)
+    path = SpeedPath("eps", scale.speed_from_si(10.0 * RPM))
+    window = (scale.wob_from_si(3e3), scale.wob_from_si(9e3))
+    diagram = speed_bifurcation_diagram(weak, path, window, scale)
+    marks = {p.type: p.value for p in diagram.points}
+    loop = weak.loop
+    assert loop is not None
+    assert marks["ML"] == motor_limit_wob(weak, path.fixed)
+    assert marks["BEB"] == pytest.approx(loop.max_torque / weak.params.mu_sb, rel=1e-12)
+    assert window[0] < marks["ML"] < marks["BEB"] < window[1]
+    assert "H" not in marks
+    rotation, sticking = diagram.branches[:2]
+    assert rotation.param.max() <= marks["ML"] < rotation.param.max() + 0.01 * window[1]
+    assert sticking.param.min() >= marks["BEB"] and sticking.param.size > 0
+    assert np.all(sticking.measure == 0.0)
+    assert [b.name for b in diagram.branches] == ["rotation", "sticking"]
+    assert any("no stick-slip cycle found" in m for m in diagram.messages)
+
+
 # -- the diagram along the WOB, around the fold F2 ---------------------------------------------
 @pytest.fixture(scope="module")
 def fold_diagram(system: DrillString, scale: SIScale) -> SpeedBifurcationDiagram:

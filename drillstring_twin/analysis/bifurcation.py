@@ -374,7 +374,8 @@ def plot_diagram(diagram: BifurcationDiagram, path: str | Path) -> Path:
         if branch.param.size == 0:
             continue
         height = branch.peak if look.peak and branch.peak is not None else branch.measure
-        colour = colours.get(branch.name, "grey")
+        default = "tab:green" if branch.name.startswith("stick_slip") else "grey"
+        colour = colours.get(branch.name, default)
         breaks = np.nonzero(np.diff(branch.stable.astype(int)))[0] + 1
         starts = [0, *breaks.tolist()]
         ends = [*breaks.tolist(), branch.param.size]
