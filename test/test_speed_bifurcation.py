@@ -27,6 +27,7 @@ from drillstring_twin.analysis.periodic import (
 from drillstring_twin.analysis.periodic.segments import kernel_state
 from drillstring_twin.analysis.speed_bifurcation import (
     SpeedBifurcationDiagram,
+    _motor_limits,
     speed_bifurcation_diagram,
 )
 from drillstring_twin.cli import main
@@ -148,6 +149,21 @@ def test_a_weak_motor_ends_the_held_rotation_and_holds_the_string_stuck(
     assert np.all(sticking.measure == 0.0)
     assert [b.name for b in diagram.branches] == ["rotation", "sticking"]
     assert any("no stick-slip cycle found" in m for m in diagram.messages)
+
+
+def test_motor_limit_along_the_setpoint_is_where_the_motor_limit_wob_is_the_wob(
+    rig: Rig, scale: SIScale
+) -> None:
+    """1000 N m at 4 kN: the damping's share of the motor torque grows with the setpoint,
+    so the held rotation ends at one setpoint, found on the sampled range and refined."""
+    weak = _string(rig, 1000.0)
+    eps = scale.wob_from_si(4e3)
+    path = SpeedPath("setpoint", eps)
+    window = (scale.speed_from_si(1.0 * RPM), scale.speed_from_si(40.0 * RPM))
+    limits = _motor_limits(weak, path, window)
+    assert len(limits) == 1 and window[0] < limits[0] < window[1]
+    assert motor_limit_wob(weak, limits[0]) == pytest.approx(eps, rel=1e-9)
+    assert motor_limit_wob(weak, 0.99 * limits[0]) > eps > motor_limit_wob(weak, 1.01 * limits[0])
 
 
 # -- the diagram along the WOB, around the fold F2 ---------------------------------------------
