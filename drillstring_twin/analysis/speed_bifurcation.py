@@ -163,7 +163,8 @@ def speed_bifurcation_diagram(
             system, path, window, diagram, candidates, orbit_options, progress,
             also_simulate=True, simulation_start=lambda value: wound_up_start(system, path, value),
         )
-        _add_peaks(system, path, diagram)
+        if not diagram.interrupted:  # an interrupted diagram is written without peaks
+            _add_peaks(system, path, diagram)
     except KeyboardInterrupt:
         diagram.interrupted = True
         diagram.messages.append("interrupted")
