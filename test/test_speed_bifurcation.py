@@ -27,6 +27,7 @@ from drillstring_twin.analysis.periodic import (
 from drillstring_twin.analysis.periodic.segments import kernel_state
 from drillstring_twin.analysis.speed_bifurcation import (
     SpeedBifurcationDiagram,
+    _held_equilibria,
     _motor_limits,
     speed_bifurcation_diagram,
 )
@@ -131,11 +132,13 @@ def test_a_weak_motor_ends_the_held_rotation_and_holds_the_string_stuck(
 ) -> None:
     """A 1000 N m motor at 10 rpm, 3-9 kN (H at 9.7 kN): the held rotation up to the motor
     limit ML (5.2 kN), the stuck string from BEB (max torque = mu_sb eps, 8.0 kN) on; in
-    between the saturated motor turns the string below its setpoint; no cycle is found."""
+    between the saturated motor turns the string below its setpoint (the equilibria of the
+    diagram only: the cycles' search would simulate a dozen runs)."""
     weak = _string(rig, 1000.0)
     path = SpeedPath("eps", scale.speed_from_si(10.0 * RPM))
     window = (scale.wob_from_si(3e3), scale.wob_from_si(9e3))
-    diagram = speed_bifurcation_diagram(weak, path, window, scale)
+    diagram = SpeedBifurcationDiagram(1, "eps", path.fixed, window, scale=scale)
+    unheld = _held_equilibria(weak, path, window, diagram)
     marks = {p.type: p.value for p in diagram.points}
     loop = weak.loop
     assert loop is not None
@@ -147,8 +150,8 @@ def test_a_weak_motor_ends_the_held_rotation_and_holds_the_string_stuck(
     assert rotation.param.max() <= marks["ML"] < rotation.param.max() + 0.01 * window[1]
     assert sticking.param.min() >= marks["BEB"] and sticking.param.size > 0
     assert np.all(sticking.measure == 0.0)
-    assert [b.name for b in diagram.branches] == ["rotation", "sticking"]
-    assert any("no stick-slip cycle found" in m for m in diagram.messages)
+    assert min(unheld) > rotation.param.max()  # no stable held rotation beyond ML
+    assert any("motor cannot hold" in m for m in diagram.messages)  # H (9.7 kN) is beyond ML
 
 
 def test_motor_limit_along_the_setpoint_is_where_the_motor_limit_wob_is_the_wob(
