@@ -118,8 +118,8 @@ def held_hopf_value(system: DrillString, path: SpeedPath) -> float:
     limit = motor_limit_wob(system, point.setpoint)
     if point.eps > limit:
         raise OrbitError(
-            f"no Hopf point of the held rotation on this path: at {path.vary} = {value:.6g} "
-            f"(eps {point.eps:.6g}, setpoint {point.setpoint:.6g}) the motor cannot hold the "
+            f"no Hopf point of the held rotation on this path: at its Hopf point (eps "
+            f"{point.eps:.6g}, setpoint {point.setpoint:.6g}) the motor cannot hold the "
             f"setpoint (its limit is eps = {limit:.6g} there)"
         )
     return value
