@@ -83,7 +83,11 @@ def test_the_top_of_the_window_bounds_stick_slip() -> None:
     f2 = capped.curve_wob("F2", w)
     assert capped.curve_wob("TOP", w) == 50.0
     assert STICK_SLIP in capped.attractors(w, 0.5 * (f2 + 50.0))
-    assert STICK_SLIP not in capped.attractors(w, 51.0)
+    # above TOP and above H: neither attractor; the map says it cannot answer
+    assert capped.curve_wob("H", w) < 51.0
+    with pytest.raises(BoundaryCoverageError, match="no attractor this map knows"):
+        capped.attractors(w, 51.0)
+    assert not capped.monostable(w, 51.0)
 
 
 def test_points_outside_the_map_or_bad_are_refused(speed_map: SpeedBoundaries) -> None:
