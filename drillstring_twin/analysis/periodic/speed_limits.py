@@ -32,9 +32,10 @@ beyond the motor's limit above about 60 rpm on land_3000m), so the route of
    the cost); ``grsl`` is set only when the stable branch itself ends at grazing.
 
 Along setpoints (:func:`speed_stick_slip_windows`) the lower end is extrapolated from the
-previous two setpoints; a run from the previous setpoint's cycle at 3 %, 10 %, 30 % or 80 %
-above that prediction gives the start of the continuation down, without the bisection;
-when that fails the setpoint starts cold.
+previous two setpoints; runs from the previous setpoint's cycle at 3 %, 10 %, 30 %, 80 %
+above that prediction (or at ``bounds[1]``) until one settles on a stable cycle bracket the
+end with the last that did not, and ``_WARM_BISECTIONS`` halvings of that bracket give the
+start of step 2; when that fails the setpoint starts cold.
 """
 
 from __future__ import annotations
@@ -74,6 +75,7 @@ _EVENT_TYPES = ("BA", "GR-SL", "BEB", "GR")  # the stick-slip problem's terminal
 _SATURATION = "MS"  # the motor saturates inside the stick phase
 _SEED_FRACTIONS = (1.0, 0.6, 0.35, 0.2, 0.1)  # of bounds (in log eps) tried for a cycle
 _BISECTIONS = 7  # halvings of the lower bracket (in log eps) before the continuation
+_WARM_BISECTIONS = 4  # the same between the warm trials that failed and succeeded
 _RESTARTS = 3  # restarts below an event ending the stable one-stick branch (BA)
 _RESTART_STEP = 2e-3  # relative WOB below the event where the restart is simulated
 _WARM_MARGINS = (0.03, 0.1, 0.3, 0.8)  # relative WOB above the predicted end tried warm
@@ -282,28 +284,26 @@ def _cold_cycle(
     return None, notes
 
 
-def _bracket_lower(
+def _bisect_lower(
     system: DrillString,
     path: SpeedPath,
-    bounds: tuple[float, float],
+    low: float,
     cycle: _Cycle,
     orbit_options: OrbitOptions | None,
-) -> tuple[_Cycle, bool]:
-    """Bisection in ``log eps`` (``_BISECTIONS`` halvings) for the lowest WOB where a run
-    from the lowest cycle found so far settles on a stable one-stick cycle. Returns that
-    cycle and whether it is the one at ``bounds[0]`` (stable down to the bound)."""
-    at_low, _ = _simulated_cycle(system, path, bounds[0], orbit_options, cycle.state)
-    if at_low is not None:
-        return at_low, True
-    low, high = math.log(bounds[0]), math.log(cycle.point.param)
-    for _ in range(_BISECTIONS):
-        middle = 0.5 * (low + high)
+    halvings: int,
+) -> _Cycle:
+    """Bisection in ``log eps`` between ``low`` and the stable ``cycle`` for the lowest WOB
+    where a run started on the lowest cycle found so far settles on a stable one-stick
+    cycle; returns that cycle."""
+    low_log, high_log = math.log(low), math.log(cycle.point.param)
+    for _ in range(halvings):
+        middle = 0.5 * (low_log + high_log)
         found, _ = _simulated_cycle(system, path, math.exp(middle), orbit_options, cycle.state)
         if found is None:
-            low = middle
+            low_log = middle
         else:
-            cycle, high = found, middle
-    return cycle, False
+            cycle, high_log = found, middle
+    return cycle
 
 
 # -- one window ------------------------------------------------------------------------------
@@ -448,10 +448,11 @@ def _cold_window(
             None,
         )
     top, note = _top(system, path, bounds, cycle, orbit_options, progress)
-    lowest, at_bound = _bracket_lower(system, path, bounds, cycle, orbit_options)
-    if at_bound:
+    at_bound, _ = _simulated_cycle(system, path, bounds[0], orbit_options, cycle.state)
+    if at_bound is not None:
         message = f"reached the bound {path.vary} = {bounds[0]:.10g}"
-        return _Result(_window(None, message, top, note, bounds), lowest)
+        return _Result(_window(None, message, top, note, bounds), at_bound)
+    lowest = _bisect_lower(system, path, bounds[0], cycle, orbit_options, _BISECTIONS)
     lower, message = _lower(system, path, bounds, lowest, orbit_options, progress)
     return _Result(_window(lower, message, top, note, bounds), lowest)
 
@@ -489,16 +490,17 @@ def _warm_window(
     continued down. None when no margin gives a stable cycle or the branch does not end
     going down (the caller then starts cold)."""
     cycle = None
-    for margin in _WARM_MARGINS:
-        eps = predicted * (1.0 + margin)
-        if eps >= bounds[1]:
+    below = max(bounds[0], predicted / (1.0 + _WARM_MARGINS[1]))  # guessed below the end
+    for margin in _WARM_MARGINS:  # the last trial is at the upper bound at most
+        eps = min(max(predicted * (1.0 + margin), bounds[0]), bounds[1])
+        cycle, _ = _simulated_cycle(system, path, eps, orbit_options, previous.state)
+        if cycle is not None or eps == bounds[1]:
             break
-        cycle, _ = _simulated_cycle(system, path, max(eps, bounds[0]), orbit_options,
-                                    previous.state)
-        if cycle is not None:
-            break
+        below = eps
     if cycle is None:
         return None
+    if below < cycle.point.param:
+        cycle = _bisect_lower(system, path, below, cycle, orbit_options, _WARM_BISECTIONS)
     lower, message = _lower(system, path, bounds, cycle, orbit_options, None)
     if lower is None and not message.startswith("reached the bound"):
         return None
