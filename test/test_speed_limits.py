@@ -18,6 +18,7 @@ import pytest
 
 from drillstring_twin.analysis.periodic import (
     SPEED_WINDOW_ABSENT,
+    SPEED_WINDOW_FAILED,
     SPEED_WINDOW_OK,
     SpeedWindow,
     speed_stick_slip_window,
@@ -113,7 +114,20 @@ def test_absent_where_the_rotation_is_stable_and_no_cycle_is_found() -> None:
     assert hopf_wob(system, setpoint) > bounds[1]  # the held rotation is stable in bounds
     window = speed_stick_slip_window(system, setpoint, bounds)
     assert window.status == SPEED_WINDOW_ABSENT
-    assert window.f2 is None and window.top is None and "no stable stick-slip" in window.message
+    assert window.f2 is None and window.top is None and "no stick-slip found" in window.message
+
+
+def test_failed_where_stick_slip_saturates_the_motor_in_its_stick_phase() -> None:
+    """soft_torque on land_3000m at 50 rpm and 200 kN sticks and slips, its motor saturating
+    while the bit sticks: a cycle this layer does not compute, so not absent but failed."""
+    rig = load_rig(RIGS / "land_3000m.yaml")
+    system = _string(rig, "soft_torque")
+    scale = rig.si_scale()
+    setpoint = scale.speed_from_si(50.0 * 2.0 * math.pi / 60.0)
+    bounds = (scale.wob_from_si(20e3), scale.wob_from_si(200e3))
+    window = speed_stick_slip_window(system, setpoint, bounds)
+    assert window.status == SPEED_WINDOW_FAILED and window.f2 is None
+    assert "the motor saturates in the stick phase" in window.message
 
 
 @pytest.mark.parametrize(

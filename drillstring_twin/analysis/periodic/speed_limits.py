@@ -8,7 +8,10 @@ beyond the motor's limit above about 60 rpm on land_3000m), so the route of
 
 1. **A cycle.** Simulation from rest at ``eps = bounds[1]``, then at lower WOBs
    (``_SEED_FRACTIONS`` of the bounds in ``log eps``), until a run settles on stick-slip
-   that the shooting problem corrects to a stable one-stick cycle. None: ``absent``.
+   that the shooting problem corrects to a stable one-stick cycle. No run settles on
+   stick-slip: ``absent``; runs do, but none corrects (the motor saturates in the stick
+   phase, as for soft_torque at 200 kN on land_3000m, or the cycle has another shape):
+   ``failed``, the message says why at each tried WOB.
 2. **Its lower end** (``f2``). A bisection in ``log eps`` (``_BISECTIONS`` halvings) for the
    lowest WOB where a run started on the lowest cycle found so far settles on a stable
    cycle. From there GR-SL (stick time 0) is first solved for directly (Newton with ``eps``
@@ -72,6 +75,7 @@ _LOSS_TYPES = ("F", "PD", "TR", "BP")  # special points where the cycles can los
 _EVENT_TYPES = ("BA", "GR-SL", "BEB", "GR")  # the stick-slip problem's terminal events
 # trial Newton steps may leave the orbit's domain (overflowing propagators): such steps
 # fail and are retried shorter, so numpy's warnings about them are noise
+_NOT_SETTLED = "the run did not settle on stick-slip"
 _SATURATION = "MS"  # the motor saturates inside the stick phase
 _SEED_FRACTIONS = (1.0, 0.6, 0.35, 0.2, 0.1)  # of bounds (in log eps) tried for a cycle
 _BISECTIONS = 7  # halvings of the lower bracket (in log eps) before the continuation
@@ -84,7 +88,7 @@ _WARM_MARGINS = (0.03, 0.1, 0.3, 0.8)  # relative WOB above the predicted end tr
 class SpeedWindow(NamedTuple):
     """The stable stick-slip window at one setpoint (nondimensional ``eps``)."""
 
-    status: str  # ok: f2 found; absent: no cycle in bounds; partial: f2 outside; failed
+    status: str  # ok: f2 found; absent: no stick-slip in bounds; partial: f2 outside; failed
     f2: float | None  # where the stable branch ends going down in eps (see f2_type)
     grsl: float | None  # grazing, when the stable branch itself ends there; else None
     top: float | None  # where the stable branch ends going up; None: stable to bounds[1]
@@ -258,7 +262,7 @@ def _simulated_cycle(
     at ``eps``, corrected; or None and why not."""
     seed = simulation_seed(system, path, eps, initial)
     if seed is None:
-        return None, "the run did not settle on stick-slip"
+        return None, _NOT_SETTLED
     return _corrected(system, path, seed.u, eps, orbit_options)
 
 
@@ -440,13 +444,12 @@ def _cold_window(
     cycle, notes = _cold_cycle(system, path, bounds, orbit_options)
     if cycle is None:
         detail = "; ".join(notes)
-        return _Result(
-            SpeedWindow(
-                SPEED_WINDOW_ABSENT, None, None, None,
-                f"no stable stick-slip cycle found in {bounds} ({detail})",
-            ),
-            None,
-        )
+        if any(_NOT_SETTLED not in note for note in notes):
+            # runs did settle on stick-slip, but not on a cycle this layer computes
+            message = f"stick-slip found in {bounds}, but no stable one-stick cycle ({detail})"
+            return _Result(SpeedWindow(SPEED_WINDOW_FAILED, None, None, None, message), None)
+        message = f"no stick-slip found in {bounds} ({detail})"
+        return _Result(SpeedWindow(SPEED_WINDOW_ABSENT, None, None, None, message), None)
     top, note = _top(system, path, bounds, cycle, orbit_options, progress)
     at_bound, _ = _simulated_cycle(system, path, bounds[0], orbit_options, cycle.state)
     if at_bound is not None:
