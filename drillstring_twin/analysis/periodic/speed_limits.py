@@ -77,7 +77,7 @@ _EVENT_TYPES = ("BA", "GR-SL", "BEB", "GR")  # the stick-slip problem's terminal
 # fail and are retried shorter, so numpy's warnings about them are noise
 _NOT_SETTLED = "the run did not settle on stick-slip"
 _SATURATION = "MS"  # the motor saturates inside the stick phase
-_SEED_FRACTIONS = (1.0, 0.6, 0.35, 0.2, 0.1)  # of bounds (in log eps) tried for a cycle
+_SEED_FRACTIONS = (1.0, 0.9, 0.8, 0.6, 0.35, 0.2, 0.1)  # of bounds (log eps) tried for a cycle
 _BISECTIONS = 7  # halvings of the lower bracket (in log eps) before the continuation
 _WARM_BISECTIONS = 4  # the same between the warm trials that failed and succeeded
 _RESTARTS = 3  # restarts below an event ending the stable one-stick branch (BA)
