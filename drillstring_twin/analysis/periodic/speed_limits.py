@@ -8,7 +8,10 @@ beyond the motor's limit above about 60 rpm on land_3000m), so the route of
 
 1. **A cycle.** Simulation from rest at ``eps = bounds[1]``, then at lower WOBs
    (``_SEED_FRACTIONS`` of the bounds in ``log eps``), until a run settles on stick-slip
-   that the shooting problem corrects to a stable one-stick cycle. None: ``absent``.
+   that the shooting problem corrects to a stable one-stick cycle. No run settles on
+   stick-slip: ``absent``; runs do, but none corrects (the motor saturates in the stick
+   phase, as for soft_torque at 200 kN on land_3000m, or the cycle has another shape):
+   ``failed``, the message says why at each tried WOB.
 2. **Its lower end** (``f2``). A bisection in ``log eps`` (``_BISECTIONS`` halvings) for the
    lowest WOB where a run started on the lowest cycle found so far settles on a stable
    cycle. From there GR-SL (stick time 0) is first solved for directly (Newton with ``eps``
@@ -32,9 +35,10 @@ beyond the motor's limit above about 60 rpm on land_3000m), so the route of
    the cost); ``grsl`` is set only when the stable branch itself ends at grazing.
 
 Along setpoints (:func:`speed_stick_slip_windows`) the lower end is extrapolated from the
-previous two setpoints; a run from the previous setpoint's cycle at 3 %, 10 %, 30 % or 80 %
-above that prediction gives the start of the continuation down, without the bisection;
-when that fails the setpoint starts cold.
+previous two setpoints; runs from the previous setpoint's cycle at 3 %, 10 %, 30 %, 80 %
+above that prediction (or at ``bounds[1]``) until one settles on a stable cycle bracket the
+end with the last that did not, and ``_WARM_BISECTIONS`` halvings of that bracket give the
+start of step 2; when that fails the setpoint starts cold.
 """
 
 from __future__ import annotations
@@ -71,9 +75,11 @@ _LOSS_TYPES = ("F", "PD", "TR", "BP")  # special points where the cycles can los
 _EVENT_TYPES = ("BA", "GR-SL", "BEB", "GR")  # the stick-slip problem's terminal events
 # trial Newton steps may leave the orbit's domain (overflowing propagators): such steps
 # fail and are retried shorter, so numpy's warnings about them are noise
+_NOT_SETTLED = "the run did not settle on stick-slip"
 _SATURATION = "MS"  # the motor saturates inside the stick phase
-_SEED_FRACTIONS = (1.0, 0.6, 0.35, 0.2, 0.1)  # of bounds (in log eps) tried for a cycle
+_SEED_FRACTIONS = (1.0, 0.9, 0.8, 0.6, 0.35, 0.2, 0.1)  # of bounds (log eps) tried for a cycle
 _BISECTIONS = 7  # halvings of the lower bracket (in log eps) before the continuation
+_WARM_BISECTIONS = 4  # the same between the warm trials that failed and succeeded
 _RESTARTS = 3  # restarts below an event ending the stable one-stick branch (BA)
 _RESTART_STEP = 2e-3  # relative WOB below the event where the restart is simulated
 _WARM_MARGINS = (0.03, 0.1, 0.3, 0.8)  # relative WOB above the predicted end tried warm
@@ -82,7 +88,7 @@ _WARM_MARGINS = (0.03, 0.1, 0.3, 0.8)  # relative WOB above the predicted end tr
 class SpeedWindow(NamedTuple):
     """The stable stick-slip window at one setpoint (nondimensional ``eps``)."""
 
-    status: str  # ok: f2 found; absent: no cycle in bounds; partial: f2 outside; failed
+    status: str  # ok: f2 found; absent: no stick-slip in bounds; partial: f2 outside; failed
     f2: float | None  # where the stable branch ends going down in eps (see f2_type)
     grsl: float | None  # grazing, when the stable branch itself ends there; else None
     top: float | None  # where the stable branch ends going up; None: stable to bounds[1]
@@ -256,7 +262,7 @@ def _simulated_cycle(
     at ``eps``, corrected; or None and why not."""
     seed = simulation_seed(system, path, eps, initial)
     if seed is None:
-        return None, "the run did not settle on stick-slip"
+        return None, _NOT_SETTLED
     return _corrected(system, path, seed.u, eps, orbit_options)
 
 
@@ -282,28 +288,26 @@ def _cold_cycle(
     return None, notes
 
 
-def _bracket_lower(
+def _bisect_lower(
     system: DrillString,
     path: SpeedPath,
-    bounds: tuple[float, float],
+    low: float,
     cycle: _Cycle,
     orbit_options: OrbitOptions | None,
-) -> tuple[_Cycle, bool]:
-    """Bisection in ``log eps`` (``_BISECTIONS`` halvings) for the lowest WOB where a run
-    from the lowest cycle found so far settles on a stable one-stick cycle. Returns that
-    cycle and whether it is the one at ``bounds[0]`` (stable down to the bound)."""
-    at_low, _ = _simulated_cycle(system, path, bounds[0], orbit_options, cycle.state)
-    if at_low is not None:
-        return at_low, True
-    low, high = math.log(bounds[0]), math.log(cycle.point.param)
-    for _ in range(_BISECTIONS):
-        middle = 0.5 * (low + high)
+    halvings: int,
+) -> _Cycle:
+    """Bisection in ``log eps`` between ``low`` and the stable ``cycle`` for the lowest WOB
+    where a run started on the lowest cycle found so far settles on a stable one-stick
+    cycle; returns that cycle."""
+    low_log, high_log = math.log(low), math.log(cycle.point.param)
+    for _ in range(halvings):
+        middle = 0.5 * (low_log + high_log)
         found, _ = _simulated_cycle(system, path, math.exp(middle), orbit_options, cycle.state)
         if found is None:
-            low = middle
+            low_log = middle
         else:
-            cycle, high = found, middle
-    return cycle, False
+            cycle, high_log = found, middle
+    return cycle
 
 
 # -- one window ------------------------------------------------------------------------------
@@ -440,18 +444,18 @@ def _cold_window(
     cycle, notes = _cold_cycle(system, path, bounds, orbit_options)
     if cycle is None:
         detail = "; ".join(notes)
-        return _Result(
-            SpeedWindow(
-                SPEED_WINDOW_ABSENT, None, None, None,
-                f"no stable stick-slip cycle found in {bounds} ({detail})",
-            ),
-            None,
-        )
+        if any(_NOT_SETTLED not in note for note in notes):
+            # runs did settle on stick-slip, but not on a cycle this layer computes
+            message = f"stick-slip found in {bounds}, but no stable one-stick cycle ({detail})"
+            return _Result(SpeedWindow(SPEED_WINDOW_FAILED, None, None, None, message), None)
+        message = f"no stick-slip found in {bounds} ({detail})"
+        return _Result(SpeedWindow(SPEED_WINDOW_ABSENT, None, None, None, message), None)
     top, note = _top(system, path, bounds, cycle, orbit_options, progress)
-    lowest, at_bound = _bracket_lower(system, path, bounds, cycle, orbit_options)
-    if at_bound:
+    at_bound, _ = _simulated_cycle(system, path, bounds[0], orbit_options, cycle.state)
+    if at_bound is not None:
         message = f"reached the bound {path.vary} = {bounds[0]:.10g}"
-        return _Result(_window(None, message, top, note, bounds), lowest)
+        return _Result(_window(None, message, top, note, bounds), at_bound)
+    lowest = _bisect_lower(system, path, bounds[0], cycle, orbit_options, _BISECTIONS)
     lower, message = _lower(system, path, bounds, lowest, orbit_options, progress)
     return _Result(_window(lower, message, top, note, bounds), lowest)
 
@@ -489,16 +493,17 @@ def _warm_window(
     continued down. None when no margin gives a stable cycle or the branch does not end
     going down (the caller then starts cold)."""
     cycle = None
-    for margin in _WARM_MARGINS:
-        eps = predicted * (1.0 + margin)
-        if eps >= bounds[1]:
+    below = max(bounds[0], predicted / (1.0 + _WARM_MARGINS[1]))  # guessed below the end
+    for margin in _WARM_MARGINS:  # the last trial is at the upper bound at most
+        eps = min(max(predicted * (1.0 + margin), bounds[0]), bounds[1])
+        cycle, _ = _simulated_cycle(system, path, eps, orbit_options, previous.state)
+        if cycle is not None or eps == bounds[1]:
             break
-        cycle, _ = _simulated_cycle(system, path, max(eps, bounds[0]), orbit_options,
-                                    previous.state)
-        if cycle is not None:
-            break
+        below = eps
     if cycle is None:
         return None
+    if below < cycle.point.param:
+        cycle = _bisect_lower(system, path, below, cycle, orbit_options, _WARM_BISECTIONS)
     lower, message = _lower(system, path, bounds, cycle, orbit_options, None)
     if lower is None and not message.startswith("reached the bound"):
         return None
