@@ -61,8 +61,8 @@ from drillstring_twin.nodes.interface import (
     SURFACE_TORQUE_TOPIC,
     WOB_TOPIC,
 )
-from drillstring_twin.nodes.resources import config_file
 from drillstring_twin.nodes.simulator_settings import SimulatorSettings, default_values
+from drillstring_twin.resources import config_file
 
 PROBE_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,

@@ -58,8 +58,8 @@ from .model import (
     override_rig,
 )
 from .model.top_drive import GAIN_NAMES
-from .nodes.resources import config_file
 from .output import ProgressLines, text_stream, write_json
+from .resources import config_file
 
 RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 

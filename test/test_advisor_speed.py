@@ -23,8 +23,8 @@ from drillstring_twin.analysis.advice import Level
 from drillstring_twin.analysis.speed_advice import SpeedAdvice
 from drillstring_twin.nodes.advisor import AdvisorNode
 from drillstring_twin.nodes.interface import COMMAND_QOS
-from drillstring_twin.nodes.resources import config_file
 from drillstring_twin.nodes.simulator import SimulatorNode
+from drillstring_twin.resources import config_file
 
 SPEED_RAD_S = rpm(50.0)
 WOB_N = 50e3  # stiff_pi: bistable rotation / stick-slip at 50 rpm; stick-slip from rest

@@ -1,5 +1,5 @@
 """Where the configuration files are found: the ament index, else the interpreter's
-prefix, else the source tree (nodes.resources)."""
+prefix, else the source tree (drillstring_twin.resources)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from drillstring_twin.nodes import resources
+from drillstring_twin import resources
 
 
 def _without_ament_index(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -40,6 +40,6 @@ def test_without_index_or_prefix_the_tree_around_the_package_is_used(
 ) -> None:
     _without_ament_index(monkeypatch)
     monkeypatch.setattr(resources.sys, "prefix", str(tmp_path))  # no share/ there
-    expected = Path(resources.__file__).resolve().parents[2]
+    expected = Path(resources.__file__).resolve().parents[1]
     assert resources.share_directory() == expected
     assert (expected / "drillstring_twin" / "nodes" / "resources.py").is_file()

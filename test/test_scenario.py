@@ -372,7 +372,7 @@ def _play_through_the_model(profile: ScenarioProfile, dt_s: float = 0.1) -> np.n
     """(time s, bit speed rpm) of the profile played on the model of its rig, switching the
     top drive's controller at the profile's parameter changes (as the simulator would)."""
     from drillstring_twin.model import HybridState, SpeedPoint, Stepper, initial_state, load_rig
-    from drillstring_twin.nodes.resources import config_file
+    from drillstring_twin.resources import config_file
 
     rig = load_rig(config_file("rigs", f"{profile.simulator['rig']}.yaml"))
     scale = rig.si_scale()

@@ -22,11 +22,11 @@ from drillstring_twin.model import (
     override_rig,
 )
 from drillstring_twin.nodes.interface import TOP_DRIVE_STATUS_NAME
-from drillstring_twin.nodes.resources import config_file
 from drillstring_twin.nodes.simulator_core import Simulation
 from drillstring_twin.nodes.simulator_diagnostics import DiagnosticsReport
 from drillstring_twin.nodes.simulator_inbox import Command
 from drillstring_twin.nodes.simulator_settings import SimulatorSettings, default_values
+from drillstring_twin.resources import config_file
 
 LAND = load_rig(config_file("rigs", "land_3000m.yaml"))
 SETPOINT = 6.0  # rad/s (57 rpm)

@@ -27,7 +27,7 @@ from drillstring_twin.model import (
     load_rig,
 )
 from drillstring_twin.nodes.interface import COMMAND_QOS, TOP_DRIVE_STATUS_NAME
-from drillstring_twin.nodes.resources import config_file
+from drillstring_twin.resources import config_file
 
 LAND = load_rig(config_file("rigs", "land_3000m.yaml"))
 SCALE = LAND.si_scale()

@@ -33,8 +33,8 @@ from drillstring_twin.model import (
     load_rig,
 )
 from drillstring_twin.model.top_drive import TopDrive
-from drillstring_twin.nodes.resources import config_file
 from drillstring_twin.nodes.simulator_settings import SimulatorSettings, default_values
+from drillstring_twin.resources import config_file
 
 LAND = load_rig(config_file("rigs", "land_3000m.yaml"))
 SCALE = LAND.si_scale()

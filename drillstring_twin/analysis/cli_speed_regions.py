@@ -35,8 +35,8 @@ from ..cli_args import (
 from ..cli_simulate import gain_argument, rig_argument
 from ..model import CONTROLLERS, DRIVE_MODES, ParameterError, Rig, SpeedPoint, override_rig
 from ..model.top_drive import TopDrive
-from ..nodes.resources import config_file
 from ..output import text_stream, write_json
+from ..resources import config_file
 from .boundary_file import BoundaryFileMissingError
 from .boundary_model import Provenance
 from .parallel import Executor, run_tasks

@@ -18,7 +18,8 @@ One file per rig, pipe count and controller. Model quantities are nondimensional
     setpoint_range            [Omega_min, Omega_max]; setpoint_range_rad_s its SI copy
     eps_range                 [eps_min, eps_max]; wob_range_n its SI copy
     curves                    {"H" | "ML" | "SAT" | "F2" | "GR-SL" | "TOP": curve}
-    complete                  true when every stick-slip sample is "ok" or "absent"
+    complete                  true when every stick-slip sample is "ok", "absent" or
+                              "partial" (stable down to the bottom of the map)
     region_rules              how the attractors follow from the curves (text)
     provenance                as in version 1
     content_sha256            SHA-256 of the canonical JSON of everything else

@@ -36,6 +36,7 @@ from ..model.top_drive import TopDrive
 from .boundary_model import (
     SAMPLE_ABSENT,
     SAMPLE_OK,
+    SAMPLE_PARTIAL,
     BoundaryCoverageError,
     Provenance,
     Region,
@@ -109,7 +110,8 @@ class SpeedWindowSamples:
         nearer, other = (lo, hi) if setpoint - grid[lo] <= grid[hi] - setpoint else (hi, lo)
         window = self._sample_window(nearer)
         beyond = nearer + (nearer - other)  # the nearer sample's neighbour on its far side
-        if window is None or not 0 <= beyond < grid.size or self.status[beyond] != SAMPLE_OK:
+        extendable = self.status[nearer] == SAMPLE_OK and 0 <= beyond < grid.size
+        if window is None or not extendable or self.status[beyond] != SAMPLE_OK:
             return window
         # the window ends between the samples: extend the nearer pair's line to here
         slope = (self.f2[nearer] - self.f2[beyond]) / (grid[nearer] - grid[beyond])
@@ -119,13 +121,16 @@ class SpeedWindowSamples:
         status = self.status[index]
         if status == SAMPLE_ABSENT:
             return None
+        top = self.top[index]
+        upper = math.inf if math.isnan(top) else float(top)
+        if status == SAMPLE_PARTIAL:  # stable down to the bottom of the map
+            return -math.inf, upper
         if status != SAMPLE_OK:
             raise BoundaryCoverageError(
                 f"the stick-slip window at setpoint {self.setpoint[index]:g} is {status!r} "
                 f"{self.messages[index]}"
             )
-        top = self.top[index]
-        return float(self.f2[index]), math.inf if math.isnan(top) else float(top)
+        return float(self.f2[index]), upper
 
     def values(self, name: str) -> FloatArray:
         """The samples of F2, GR-SL or TOP."""
@@ -184,9 +189,10 @@ class SpeedBoundaries:
 
     @property
     def complete(self) -> bool:
-        """Every stick-slip sample computed (``ok`` or ``absent``)."""
+        """Every stick-slip sample computed (``ok``, ``absent``, or ``partial``: stable
+        down to the bottom of the map)."""
         return self.stick_slip is not None and all(
-            s in (SAMPLE_OK, SAMPLE_ABSENT) for s in self.stick_slip.status
+            s in (SAMPLE_OK, SAMPLE_ABSENT, SAMPLE_PARTIAL) for s in self.stick_slip.status
         )
 
     # -- curves --------------------------------------------------------------------------
@@ -206,8 +212,8 @@ class SpeedBoundaries:
             return math.nan
         if name == "TOP":
             return math.nan if math.isinf(window[1]) else window[1]
-        if name == "F2":
-            return window[0]
+        if name == "F2":  # NaN: stable below the bottom of the map
+            return window[0] if math.isfinite(window[0]) else math.nan
         values = samples.values(name)
         return float(np.interp(setpoint, samples.setpoint, values))
 

@@ -74,6 +74,7 @@ from drillstring_twin.model import ModelParameters, ParameterError, Regime, SISc
 from drillstring_twin.model.pipes import DiskNamesError
 from drillstring_twin.output import write_json
 
+from ..resources import config_file
 from .advisor_speed import SPEED_SPECS, SpeedConfig, SpeedMode
 from .interface import (
     ADVISOR_NODE_NAME,
@@ -93,7 +94,6 @@ from .interface import (
 )
 from .parameter_spec import Apply, ParameterSpec, ParameterValue
 from .parameters import ParameterGate
-from .resources import config_file
 from .runtime import spin_until_shutdown
 from .simulator_settings import PARAMETER_SPECS
 

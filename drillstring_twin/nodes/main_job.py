@@ -32,7 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO
 
-from .resources import config_file
+from ..resources import config_file
 from .scenario_profile import ProfileError, ScenarioProfile, resolve_profile
 
 STOP_TIMEOUT_S = 15.0

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .resources import config_file
+from ..resources import config_file
 
 SimulatorValue = bool | int | float | str
 """A simulator parameter value a profile may give (a ROS parameter's scalar types)."""

@@ -40,8 +40,8 @@ from drillstring_twin.model.top_drive import (
     check_drive_mode,
 )
 
+from ..resources import config_file
 from .parameter_spec import Apply, ParameterSpec
-from .resources import config_file
 
 DESIGNED = -1.0
 """The value of a gain or limit parameter that means "the design's value"."""

@@ -20,7 +20,7 @@ def share_directory() -> Path:
     installed = Path(sys.prefix) / "share" / PACKAGE
     if installed.is_dir():
         return installed
-    return Path(__file__).resolve().parents[2]
+    return Path(__file__).resolve().parents[1]
 
 
 def config_file(*parts: str) -> Path:
