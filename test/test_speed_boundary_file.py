@@ -55,7 +55,7 @@ def test_regions_follow_the_closed_forms_and_the_window(speed_map: SpeedBoundari
     w = float(np.mean(speed_map.stick_slip.setpoint[2:4]))  # type: ignore[union-attr]
     f2 = speed_map.curve_wob("F2", w)
     hopf = hopf_wob(system, w)
-    assert speed_map.curve_wob("H", w) == hopf
+    assert speed_map.curve_wob("H", w) == pytest.approx(hopf, rel=1e-9)
     assert speed_map.curve_wob("ML", w) == motor_limit_wob(system, w)
     assert speed_map.curve_wob("SAT", w) == sticking_wob(system)
     assert f2 < hopf
@@ -185,7 +185,8 @@ def _rewrite(path: Path, change: Any) -> None:
     (lambda d: d["curves"]["TOP"]["status"].__setitem__(1, "failed"), "curves.TOP.status"),
     (lambda d: d["top_drive"]["gains"].pop("ki_nm_per_rad"), "top_drive.gains"),
     (lambda d: d["top_drive"].__setitem__("controller", "pid"), "top_drive"),
-    (lambda d: d["friction_slopes"].__setitem__("hopf", 1.0), "friction_slopes.hopf"),
+    (lambda d: d["friction_slopes"]["stability"].__setitem__(0, 1.0), "friction_slopes.stability"),
+    (lambda d: d["curves"].__setitem__("H2", d["curves"]["H"]), "curves"),
     (lambda d: d.__setitem__("complete", False), "complete"),
     (lambda d: d["curves"]["F2"]["setpoint"].reverse(), "curves.F2.setpoint"),
     (lambda d: d["curves"].pop("GR-SL"), "curves.F2"),

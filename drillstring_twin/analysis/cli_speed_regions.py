@@ -262,7 +262,7 @@ def run_speed_region(args: argparse.Namespace) -> int:
         "margins": _margin_rows(boundaries, point),
     }
     if args.verify:
-        starts = proposed_starts(boundaries.system, point, region.attractors)
+        starts = proposed_starts(boundaries.system, point, region.attractors, scale)
         report["verification"] = {
             label: reached_regime(boundaries.system, point, start, scale).value
             for label, start in starts.items()

@@ -45,6 +45,7 @@ from .continuation import Progress
 from .periodic import OrbitError, OrbitOptions, SpeedPath, held_hopf_value
 from .periodic.segments import kernel_state
 from .periodic.shooting import check_path
+from .speed_verification import wound_up
 
 FloatArray = NDArray[np.float64]
 
@@ -265,18 +266,7 @@ def wound_up_start(system: DrillString, path: SpeedPath, value: float) -> Hybrid
     ``mu_sb eps``, eq. (8)) and the loop's motor holding that torque, at ``value`` of the
     swept command: a start that stick-slips wherever a stable stick-slip cycle attracts the
     large swing that follows (from rest the ramped setpoint often settles on the rotation)."""
-    loop = system.loop
-    assert loop is not None
-    point = path.point(value)
-    torque = min(system.params.mu_sb * point.eps, loop.max_torque)
-    integral = torque / loop.ki if loop.ki > 0.0 else 0.0
-    y = system.make_state(
-        np.full(system.n_disks - 1, torque) / system.chain.link_stiffness,
-        np.zeros(system.n_disks),
-        loop_states=np.array([integral, torque, 0.0]),
-        setpoint=point.setpoint,
-    )
-    return HybridState(y, Mode.STICK)
+    return wound_up(system, path.point(value))
 
 
 def peak_bit_speed(system: DrillString, path: SpeedPath, kind: str, state: FloatArray,

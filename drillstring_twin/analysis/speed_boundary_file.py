@@ -14,10 +14,11 @@ One file per rig, pipe count and controller. Model quantities are nondimensional
     top_drive                 {"controller", "gains": {kp_nms_per_rad, ki_nm_per_rad,
                                impedance_gain, high_pass_s, low_pass_s}, "max_torque_nm",
                                "speed_ramp_rad_s2"}
-    friction_slopes           {"hopf": q_H of the closed loop}
+    friction_slopes           {"stability": [q_1, q_2, ...]}: where the held rotation loses
+                              and regains stability (H, H2, ... are their curves)
     setpoint_range            [Omega_min, Omega_max]; setpoint_range_rad_s its SI copy
     eps_range                 [eps_min, eps_max]; wob_range_n its SI copy
-    curves                    {"H" | "ML" | "SAT" | "F2" | "GR-SL" | "TOP": curve}
+    curves                    {"H" | "H2" ... | "ML" | "SAT" | "F2" | "GR-SL" | "TOP": curve}
     complete                  true when every stick-slip sample is "ok", "absent" or
                               "partial" (stable down to the bottom of the map)
     region_rules              how the attractors follow from the curves (text)
@@ -47,7 +48,6 @@ from typing import Any
 import numpy as np
 
 from ..model import ModelParameters, ParameterError, SIScale
-from ..model.speed_equilibria import held_hopf_slope
 from ..model.top_drive import ControllerGains, TopDrive, check_controller
 from . import boundary_records as records
 from .boundary_file import (
@@ -70,6 +70,7 @@ from .speed_boundary_model import (
     SPEED_CLOSED_FORM_CURVES,
     SPEED_CURVE_NAMES,
     SPEED_REGION_RULES,
+    SPEED_STABILITY_CURVES,
     SPEED_STICK_SLIP_CURVES,
     SpeedBoundaries,
     SpeedWindowSamples,
@@ -90,10 +91,6 @@ class SpeedBoundaryKey:
 
 
 # -- writing ------------------------------------------------------------------------------
-def _finite_or_none(value: float) -> float | None:
-    return value if math.isfinite(value) else None
-
-
 def _optional(values: np.ndarray[Any, Any]) -> list[float | None]:
     return [float(v) if math.isfinite(v) else None for v in values]
 
@@ -113,7 +110,11 @@ def _curve_record(
 
 
 CLOSED_FORM_METHODS = {
-    "H": "closed form q_H exp(a Omega) / (a (mu_sb - mu_cb)), q_H of the closed loop",
+    **{
+        name: f"closed form q_{k} exp(a Omega) / (a (mu_sb - mu_cb)), q_{k} the "
+        f"friction_slopes.stability[{k - 1}] of the closed loop"
+        for k, name in enumerate(SPEED_STABILITY_CURVES, start=1)
+    },
     "ML": "closed form (max_torque - (zeta_rt + zeta_rb) Omega) / (mu_cb + (mu_sb - mu_cb) "
     "exp(-a Omega))",
     "SAT": "closed form max_torque / mu_sb",
@@ -135,7 +136,7 @@ def to_speed_document(boundaries: SpeedBoundaries) -> dict[str, Any]:
         name: _curve_record(
             CLOSED_FORM_METHODS[name], grid, boundaries.closed_form(name, grid), scale
         )
-        for name in SPEED_CLOSED_FORM_CURVES
+        for name in boundaries.closed_form_names
     }
     samples = boundaries.stick_slip
     if samples is not None:
@@ -162,7 +163,7 @@ def to_speed_document(boundaries: SpeedBoundaries) -> dict[str, Any]:
             "max_torque_nm": top.max_torque_nm,
             "speed_ramp_rad_s2": top.speed_ramp_rad_s2,
         },
-        "friction_slopes": {"hopf": _finite_or_none(held_hopf_slope(boundaries.system))},
+        "friction_slopes": {"stability": list(boundaries.stability_slopes)},
         "setpoint_range": [float(lo), float(hi)],
         "setpoint_range_rad_s": [scale.speed_to_si(lo), scale.speed_to_si(hi)],
         "eps_range": [float(e) for e in boundaries.eps_range],
@@ -364,17 +365,24 @@ def _from_document(
         _stick_slip(reader, curves, scale, setpoint_range),
         records.provenance(reader, reader.get(document, "provenance")),
     )
-    reader.field = "friction_slopes.hopf"
     slopes = reader.object(reader.get(document, "friction_slopes"), "friction_slopes")
-    recorded = reader.get(slopes, "hopf", "friction_slopes")
-    recorded_q = math.inf if recorded is None else reader.number(recorded, "friction_slopes.hopf")
-    model_q = held_hopf_slope(boundaries.system)
-    if not (recorded_q == model_q or abs(model_q - recorded_q) <= 1e-8 * abs(model_q)):
+    recorded = reader.numbers(
+        reader.get(slopes, "stability", "friction_slopes"), "friction_slopes.stability", False
+    )
+    reader.field = "friction_slopes.stability"
+    model = np.array(boundaries.stability_slopes)
+    if recorded.shape != model.shape or not np.allclose(recorded, model, rtol=1e-8, atol=0.0):
         raise BoundaryParameterMismatchError(
-            source, f"computed with another model: q_H recorded {recorded_q!r}, this package "
-            f"gives {model_q!r}", "friction_slopes.hopf",
+            source, f"computed with another model: stability slopes recorded "
+            f"{recorded.tolist()}, this package gives {model.tolist()}",
+            "friction_slopes.stability",
         )
-    for name in SPEED_CLOSED_FORM_CURVES:
+    missing = sorted(set(boundaries.closed_form_names) - set(curves))
+    unused = set(SPEED_CLOSED_FORM_CURVES) - set(boundaries.closed_form_names)
+    extra = sorted(set(curves) & unused)
+    if missing or extra:
+        raise FieldError("curves", f"closed-form curves missing {missing} or extra {extra}")
+    for name in boundaries.closed_form_names:
         grid, eps, _ = _curve(reader, curves, name, scale, setpoint_range)
         exact = boundaries.closed_form(name, grid)
         exact[~np.isfinite(exact)] = np.nan  # recorded as null

@@ -4,8 +4,11 @@ Under a top-drive speed loop (:mod:`..model.top_drive`) the commands are the set
 ``Omega`` and the weight on bit ``eps``, and every curve is a WOB as a function of the
 setpoint (all nondimensional, eq. (3); :class:`SpeedMargin` converts to rad/s and N):
 
-- ``H``: the held rotation loses stability, ``q_H exp(a Omega) / (a (mu_sb - mu_cb))``
-  (:func:`~..model.speed_equilibria.hopf_wob`);
+- ``H``: the held rotation loses stability, ``q_1 exp(a Omega) / (a (mu_sb - mu_cb))``, and
+  ``H2``, ``H3``, ...: where it regains and loses it again at larger friction slopes
+  ``q_2 < q_3 < ...`` (the slip Jacobian depends on the commands only through
+  ``q = eps (mu_sb - mu_cb) a exp(-a Omega)``; :func:`~..model.stability.stability_thresholds`
+  finds every ``q_k`` the map's WOB range can reach);
 - ``ML``: the motor's limit, above which it cannot hold the setpoint
   (:func:`~..model.speed_equilibria.motor_limit_wob`);
 - ``SAT``: the WOB above which a stuck bit is held by the saturated motor
@@ -31,7 +34,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..model import DrillString, ModelParameters, ParameterError, Regime, SIScale
 from ..model.parameters import check_finite, check_non_negative
-from ..model.speed_equilibria import hopf_wob, motor_limit_wob, sticking_wob
+from ..model.speed_equilibria import motor_limit_wob, sticking_wob
+from ..model.stability import spectral_abscissa, stability_thresholds
 from ..model.top_drive import TopDrive
 from .boundary_model import (
     SAMPLE_ABSENT,
@@ -46,12 +50,14 @@ from .boundary_regions import ROTATION, STICK_SLIP, STICKING, region_name
 
 FloatArray = NDArray[np.float64]
 
-SPEED_CLOSED_FORM_CURVES = ("H", "ML", "SAT")
+SPEED_STABILITY_CURVES = ("H", "H2", "H3", "H4", "H5", "H6")
+SPEED_CLOSED_FORM_CURVES = (*SPEED_STABILITY_CURVES, "ML", "SAT")
 SPEED_STICK_SLIP_CURVES = ("F2", "GR-SL", "TOP")
 SPEED_CURVE_NAMES = SPEED_CLOSED_FORM_CURVES + SPEED_STICK_SLIP_CURVES
 
 SPEED_REGION_RULES = {
-    ROTATION.value: "eps < min(H, ML)(Omega): the held rotation exists and is stable",
+    ROTATION.value: "eps < ML(Omega) and below H, or between H2 and H3, ... (the held "
+    "rotation exists and is stable)",
     STICK_SLIP.value: "F2(Omega) < eps < TOP(Omega) (TOP null: to the top of the map), "
     "linear between setpoint samples",
     STICKING.value: "eps >= SAT = max_torque / mu_sb: the saturated motor holds a stuck bit",
@@ -198,8 +204,14 @@ class SpeedBoundaries:
     # -- curves --------------------------------------------------------------------------
     def curve_wob(self, name: str, setpoint: float) -> float:
         """``eps`` of curve ``name`` at ``setpoint`` (NaN where it does not exist there)."""
-        if name == "H":
-            return hopf_wob(self.system, setpoint)
+        if name in SPEED_STABILITY_CURVES:
+            index = SPEED_STABILITY_CURVES.index(name)
+            slopes = self.stability_slopes
+            if index >= len(slopes):
+                return math.inf if index == 0 else math.nan
+            p = self.params
+            weakening = p.friction_decay * (p.mu_sb - p.mu_cb)
+            return slopes[index] * math.exp(p.friction_decay * setpoint) / weakening
         if name == "ML":
             return motor_limit_wob(self.system, setpoint)
         if name == "SAT":
@@ -216,6 +228,32 @@ class SpeedBoundaries:
             return window[0] if math.isfinite(window[0]) else math.nan
         values = samples.values(name)
         return float(np.interp(setpoint, samples.setpoint, values))
+
+    @cached_property
+    def stability_slopes(self) -> tuple[float, ...]:
+        """The friction slopes where the held rotation changes stability, up to the largest
+        slope the map reaches (its top WOB at setpoint 0); none without friction weakening."""
+        p = self.params
+        q_max = self.eps_range[1] * (p.mu_sb - p.mu_cb) * p.friction_decay
+        return stability_thresholds(self.system, q_max) if q_max > 0.0 else ()
+
+    @cached_property
+    def closed_form_names(self) -> tuple[str, ...]:
+        """The closed-form curves of this map: H (always), H2 ... as the map's slopes
+        reach them, ML and SAT."""
+        count = max(1, len(self.stability_slopes))
+        return (*SPEED_STABILITY_CURVES[:count], "ML", "SAT")
+
+    def rotation_stable(self, setpoint: float, eps: float) -> bool:
+        """Whether the held rotation at ``(setpoint, eps)`` is stable (the stability changes
+        at each of :attr:`stability_slopes`; stable below the first)."""
+        q = self.system.friction_slope(setpoint, eps)
+        crossed = int(np.searchsorted(self.stability_slopes, q, side="right"))
+        return crossed % 2 == (0 if self._stable_without_weakening else 1)
+
+    @cached_property
+    def _stable_without_weakening(self) -> bool:
+        return spectral_abscissa(self.system, 0.0) < 0.0
 
     def closed_form(self, name: str, setpoints: ArrayLike) -> FloatArray:
         """A closed-form curve (H, ML or SAT) sampled at ``setpoints``."""
@@ -250,7 +288,7 @@ class SpeedBoundaries:
         """The attractors that coexist at ``(setpoint, eps)`` (:data:`SPEED_REGION_RULES`)."""
         setpoint, eps = self._check_point(setpoint, eps)
         found = set()
-        if eps < min(self.curve_wob("H", setpoint), self.curve_wob("ML", setpoint)):
+        if eps < self.curve_wob("ML", setpoint) and self.rotation_stable(setpoint, eps):
             found.add(ROTATION)
         window = self._require_stick_slip().window(setpoint)
         if window is not None and window[0] < eps < window[1]:
@@ -283,7 +321,7 @@ class SpeedBoundaries:
         """The largest WOB (just inside the edge) at or below which only constant rotation
         exists at ``setpoint``; None when there is none in the map."""
         setpoint, _ = self._check_point(setpoint, self.eps_range[0])
-        levels = [self.curve_wob(name, setpoint) for name in SPEED_CLOSED_FORM_CURVES]
+        levels = [self.curve_wob(name, setpoint) for name in ("H", "ML", "SAT")]
         window = self._require_stick_slip().window(setpoint)
         if window is not None:
             levels.append(window[0])
@@ -299,8 +337,9 @@ class SpeedBoundaries:
         if self.monostable(setpoint, eps):
             return setpoint
         grid, curves = self._scan
+        rotation = np.array([self.rotation_stable(float(w), eps) for w in grid])
         good = (
-            (eps < np.fmin(curves["H"], curves["ML"]))
+            rotation & (eps < curves["ML"])
             & (eps < curves["SAT"])
             & ~((curves["F2"] < eps) & (eps < np.where(np.isnan(curves["TOP"]), np.inf,
                                                            curves["TOP"])))
@@ -320,7 +359,8 @@ class SpeedBoundaries:
                 nearest_crossing(grid, values, setpoint, eps),
             )
             for name, values in curves.items()
-            if name in SPEED_CLOSED_FORM_CURVES or self.stick_slip is not None
+            if name in self.closed_form_names
+            or (name in SPEED_STICK_SLIP_CURVES and self.stick_slip is not None)
         )
 
     @cached_property

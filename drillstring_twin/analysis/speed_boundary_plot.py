@@ -112,5 +112,5 @@ def plot_speed_maps(
                  for c in sorted(shown)],
         loc="lower center", ncol=2 if len(maps) == 1 else 4, fontsize=8,
     )
-    figure.tight_layout(rect=(0.0, 0.16 if len(maps) == 1 else 0.1, 1.0, 1.0))
+    figure.tight_layout(rect=(0.0, 0.16 if len(maps) == 1 else 0.12, 1.0, 1.0))
     return save_figure(figure, path)

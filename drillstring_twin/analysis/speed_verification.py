@@ -8,6 +8,13 @@ Starts (:func:`speed_starts`), all at the commanded setpoint unless named otherw
 - ``sudden``: untwisted and at rest with the setpoint already in force (the top drive
   jumps to speed);
 - ``unwound``: the held rotation's twists with the bit stopped (a stick phase begins);
+- ``wound``: every disk at rest, each link wound to 98 % of break-away (``mu_sb eps``,
+  eq. (8), at most the motor's limit) and the motor holding that torque: the large swing
+  that follows finds a stable stick-slip cycle wherever one attracts it;
+- ``descended``: where the string ends after runs from ``wound`` at a WOB 30 % higher,
+  lowered in stages to the commanded one, as when a driller in stick-slip lowers the WOB:
+  near the end of the stick-slip window, where a cycle's basin is thin, this start follows
+  the cycle's branch down;
 - ``sticking``: the held sticking with every twist 2 % lower (where it exists).
 
 Each run is simulated for ``duration_s`` and its last quarter classified by
@@ -17,6 +24,8 @@ Each run is simulated for ``duration_s`` and its last quarter classified by
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+import numpy as np
 
 from ..model import (
     DrillString,
@@ -35,6 +44,9 @@ from ..model.speed_equilibria import held_rotation, held_sticking
 
 ROTATION_KICK = 1.01
 STICKING_RELIEF = 0.98
+WOUND_FRACTION = 0.98  # of break-away: exactly at it the bit would chatter at the start
+DESCENT_FACTOR = 1.3
+DESCENT_STAGES = 6
 
 
 @dataclass(frozen=True)
@@ -64,6 +76,7 @@ def speed_starts(system: DrillString, point: SpeedPoint) -> dict[str, HybridStat
         unwound = rotation.state.copy()
         unwound.y[layout.bit_speed] = 0.0
         starts["unwound"] = HybridState(unwound.y, Mode.STICK)
+    starts["wound"] = wound_up(system, point)
     sudden = initial_state(system, point, "rest").copy()
     sudden.y[layout.setpoint] = point.setpoint
     starts["sudden"] = sudden
@@ -75,14 +88,32 @@ def speed_starts(system: DrillString, point: SpeedPoint) -> dict[str, HybridStat
     return starts
 
 
+def wound_up(system: DrillString, point: SpeedPoint) -> HybridState:
+    """The ``wound`` start of the module docstring."""
+    loop = system.loop
+    if loop is None:
+        raise ParameterError("a wound-up start needs a speed-driven string")
+    torque = WOUND_FRACTION * min(system.params.mu_sb * point.eps, loop.max_torque)
+    integral = torque / loop.ki if loop.ki > 0.0 else 0.0
+    y = system.make_state(
+        np.full(system.n_disks - 1, torque) / system.chain.link_stiffness,
+        np.zeros(system.n_disks),
+        loop_states=np.array([integral, torque, 0.0]),
+        setpoint=point.setpoint,
+    )
+    return HybridState(y, Mode.STICK)
+
+
 def proposed_starts(
-    system: DrillString, point: SpeedPoint, attractors: frozenset[Regime]
+    system: DrillString, point: SpeedPoint, attractors: frozenset[Regime], scale: SIScale
 ) -> dict[str, HybridState]:
     """One start per claimed attractor (for ``region --verify``): the rotation start for
-    rotation, the start-up from rest for stick-slip, the relieved sticking for sticking."""
+    rotation, the descended start for stick-slip, the relieved sticking for sticking."""
     starts = speed_starts(system, point)
+    if Regime.STICK_SLIP in attractors:
+        starts["descended"] = descended_start(system, point, scale)
     chosen = {
-        Regime.CONSTANT_ROTATION: "rotation", Regime.STICK_SLIP: "rest",
+        Regime.CONSTANT_ROTATION: "rotation", Regime.STICK_SLIP: "descended",
         Regime.BIT_STICKING: "sticking",
     }
     return {
@@ -113,12 +144,35 @@ def reached_regime(
     return report.regime
 
 
+def descended_start(
+    system: DrillString, point: SpeedPoint, scale: SIScale,
+    settings: SpeedRunSettings | None = None,
+) -> HybridState:
+    """The ``descended`` start of the module docstring: the WOB lowered in
+    :data:`DESCENT_STAGES` equal stages, each run for a share of ``duration_s``, so the
+    string follows the branch of cycles it is on."""
+    rules = settings or SpeedRunSettings()
+    interval = scale.time_from_si(rules.output_interval_s)
+    stage = scale.time_from_si(rules.duration_s) / DESCENT_STAGES
+    factors = np.linspace(DESCENT_FACTOR, 1.0, DESCENT_STAGES + 1)[:-1]
+    state = wound_up(system, SpeedPoint(point.setpoint, DESCENT_FACTOR * point.eps))
+    for factor in factors:
+        above = SpeedPoint(point.setpoint, float(factor) * point.eps)
+        run = simulate(system, state, above, state.time + stage, interval)
+        if run.status != 0:
+            raise ParameterError(f"the run to the descended start failed: {run.message}")
+        state = run.final
+    return HybridState(state.y.copy(), state.mode, 0.0)
+
+
 def reached_attractors(
     system: DrillString, point: SpeedPoint, scale: SIScale,
     settings: SpeedRunSettings | None = None,
 ) -> dict[str, Regime]:
-    """The regime reached from every start of :func:`speed_starts`."""
+    """The regime reached from every start of the module docstring."""
+    starts = speed_starts(system, point)
+    starts["descended"] = descended_start(system, point, scale, settings)
     return {
         name: reached_regime(system, point, start, scale, settings)
-        for name, start in speed_starts(system, point).items()
+        for name, start in starts.items()
     }

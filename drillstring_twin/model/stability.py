@@ -8,6 +8,7 @@ friction slope ``q = -dT_b/dw`` (Section 4.1; MODEL_NOTES), with or without the 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cache
 from typing import Literal
@@ -73,6 +74,41 @@ def _hopf_slope_cached(params: ModelParameters, loop: SpeedLoop | None) -> float
                 f"{HOPF_SLOPE_LIMIT:g}"
             )
     return float(brentq(lambda q: hopf_test(system, q), low, high, xtol=REFINE_XTOL))
+
+
+THRESHOLD_SCAN_POINTS = 1200
+"""Friction slopes scanned (geometrically spaced) for sign changes of the spectral abscissa."""
+
+
+def spectral_abscissa(system: DrillString, friction_slope: float) -> float:
+    """Largest real part of the slip Jacobian's eigenvalues at ``friction_slope``."""
+    return float(np.max(np.linalg.eigvals(system.slip_matrix(friction_slope)).real))
+
+
+@cache
+def _thresholds_cached(
+    params: ModelParameters, loop: SpeedLoop | None, q_max: float
+) -> tuple[float, ...]:
+    system = DrillString(params, loop)
+    grid = np.concatenate([[0.0], np.geomspace(1e-6 * q_max, q_max, THRESHOLD_SCAN_POINTS)])
+    values = np.array([spectral_abscissa(system, q) for q in grid])
+    found = []
+    for k in np.flatnonzero(np.sign(values[:-1]) != np.sign(values[1:])):
+        found.append(float(brentq(
+            lambda q: spectral_abscissa(system, q), grid[k], grid[k + 1], xtol=REFINE_XTOL
+        )))
+    return tuple(found)
+
+
+def stability_thresholds(system: DrillString, q_max: float) -> tuple[float, ...]:
+    """The friction slopes in ``[0, q_max]`` where the rotation gains or loses stability
+    (sign changes of the spectral abscissa, ascending). Stable below the first (when stable
+    at ``q = 0``), the stability alternating at each: under a speed loop the rotation can
+    regain stability at larger slopes. Slopes closer than the scan's spacing (1200 points,
+    geometric, from ``1e-6 q_max``) may be missed in pairs."""
+    if not math.isfinite(q_max) or q_max <= 0.0:
+        raise ParameterError(f"q_max must be a finite number above 0, got {q_max!r}")
+    return _thresholds_cached(system.params, system.loop, float(q_max))
 
 
 def hopf_friction_slope(system: DrillString) -> float:
