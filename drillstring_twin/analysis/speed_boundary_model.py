@@ -355,7 +355,7 @@ class SpeedBoundaries:
         grid, curves = self._scan
         return tuple(
             SpeedMargin(
-                name, eps - self._curve_or_nan(name, setpoint),
+                name, eps - self.curve_or_nan(name, setpoint),
                 nearest_crossing(grid, values, setpoint, eps),
             )
             for name, values in curves.items()
@@ -369,12 +369,12 @@ class SpeedBoundaries:
         stick-slip samples cannot answer), for the margins and the monostable edges."""
         grid = np.linspace(*self.setpoint_range, _SEARCH_POINTS)
         curves = {
-            name: np.array([self._curve_or_nan(name, float(w)) for w in grid])
+            name: np.array([self.curve_or_nan(name, float(w)) for w in grid])
             for name in SPEED_CURVE_NAMES
         }
         return grid, curves
 
-    def _curve_or_nan(self, name: str, setpoint: float) -> float:
+    def curve_or_nan(self, name: str, setpoint: float) -> float:
         """The curve's WOB, NaN where the stick-slip samples cannot answer."""
         try:
             value = self.curve_wob(name, setpoint)

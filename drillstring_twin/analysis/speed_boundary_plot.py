@@ -87,10 +87,7 @@ def plot_speed_maps(
             vmin=0, vmax=len(names) - 1, extent=(rpm[0], rpm[-1], kn[0], kn[-1]),
         )
         for name, (colour, style) in SPEED_CURVE_STYLES.items():
-            try:
-                values = np.array([boundaries.curve_wob(name, float(w)) for w in setpoints])
-            except BoundaryCoverageError:
-                continue
+            values = np.array([boundaries.curve_or_nan(name, float(w)) for w in setpoints])
             kn_values = values * scale.wob_unit / 1e3
             inside = np.isfinite(kn_values) & (kn_values >= kn[0]) & (kn_values <= kn[-1])
             if inside.any():
@@ -107,10 +104,9 @@ def plot_speed_maps(
                        f"{boundaries.n_pipes})", fontsize=10)
         axes.legend(loc="upper left", fontsize=7)
     axes_row[0][0].set_ylabel("weight on bit (kN)")
-    figure.legend(
-        handles=[Patch(facecolor=REGION_COLOURS[names[c]], edgecolor="grey", label=names[c])
-                 for c in sorted(shown)],
-        loc="lower center", ncol=2 if len(maps) == 1 else 4, fontsize=8,
-    )
-    figure.tight_layout(rect=(0.0, 0.16 if len(maps) == 1 else 0.12, 1.0, 1.0))
+    regions = [Patch(facecolor=REGION_COLOURS[names[c]], edgecolor="grey", label=names[c])
+               for c in sorted(shown)]
+    last = axes_row[0][-1]
+    last.add_artist(last.get_legend())
+    last.legend(handles=regions, loc="lower right", fontsize=7)
     return save_figure(figure, path)
