@@ -106,7 +106,7 @@ def gain_argument(text: str) -> tuple[str, float]:
         raise argparse.ArgumentTypeError(f"{name}: {error}") from None
 
 
-def _string(args: argparse.Namespace) -> tuple[ModelParameters, SIScale, Rig | None]:
+def string_from_args(args: argparse.Namespace) -> tuple[ModelParameters, SIScale, Rig | None]:
     """The model parameters and SI scale: the paper's string of ``--n`` pipes, or the
     ``--rig`` (with ``--n`` overriding its ``pipe_elements``)."""
     if args.rig is None:
@@ -135,7 +135,7 @@ def _check_drive_flags(args: argparse.Namespace) -> None:
         )
 
 
-def _top_drive(
+def top_drive_from_args(
     controller: str, params: ModelParameters, scale: SIScale, rig: Rig | None,
     gains: list[tuple[str, float]] | None,
 ) -> TopDrive:
@@ -227,10 +227,10 @@ def _regime_window(
 
 def _run_simulate(args: argparse.Namespace) -> int:
     _check_drive_flags(args)
-    params, scale, rig = _string(args)
+    params, scale, rig = string_from_args(args)
     drive = None
     if args.drive == "speed":
-        drive = _top_drive(args.controller or "stiff_pi", params, scale, rig, args.gain)
+        drive = top_drive_from_args(args.controller or "stiff_pi", params, scale, rig, args.gain)
     system = DrillString(params, None if drive is None else drive.speed_loop(scale))
     point = _commands(args, scale)
     t_end = scale.time_from_si(args.t_end) if args.si else args.t_end

@@ -42,4 +42,4 @@ def test_without_index_or_prefix_the_tree_around_the_package_is_used(
     monkeypatch.setattr(resources.sys, "prefix", str(tmp_path))  # no share/ there
     expected = Path(resources.__file__).resolve().parents[1]
     assert resources.share_directory() == expected
-    assert (expected / "drillstring_twin" / "nodes" / "resources.py").is_file()
+    assert (expected / "drillstring_twin" / "resources.py").is_file()

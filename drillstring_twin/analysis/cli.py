@@ -29,7 +29,7 @@ from ..cli_args import (
     positive_float,
     positive_int,
 )
-from ..cli_simulate import _string, _top_drive, gain_argument, rig_argument
+from ..cli_simulate import gain_argument, rig_argument, string_from_args, top_drive_from_args
 from ..model import CONTROLLERS, DRIVE_MODES, DrillString, ModelParameters
 from ..model.top_drive import GAIN_NAMES
 from ..output import ProgressLines, text_stream, write_json
@@ -103,8 +103,8 @@ def _speed_diagram(
     args: argparse.Namespace, bounds: tuple[float, float]
 ) -> SpeedBifurcationDiagram:
     """The diagram of ``--drive speed``: SI arguments converted to the model's units."""
-    params, scale, rig = _string(args)
-    drive = _top_drive(args.controller or "stiff_pi", params, scale, rig, args.gain)
+    params, scale, rig = string_from_args(args)
+    drive = top_drive_from_args(args.controller or "stiff_pi", params, scale, rig, args.gain)
     system = DrillString(params, drive.speed_loop(scale))
     if args.vary == "wob":
         path = SpeedPath("eps", scale.speed_from_si(args.fixed))

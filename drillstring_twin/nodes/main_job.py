@@ -296,9 +296,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if profile.drive_mode != "torque":
         print(
             f"main job: {path}: the profile commands the surface speed; the main job runs "
-            "torque-driven profiles only (its advisor and recorder follow "
-            "cmd/surface_torque): start the simulator and the scenario node yourself, as the "
-            "profile's comments say",
+            "torque-driven profiles only: start the simulator, the scenario node and the "
+            "advisor yourself, as the profile's comments say",
             file=sys.stderr,
         )
         return 2
