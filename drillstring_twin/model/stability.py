@@ -111,7 +111,22 @@ def stability_thresholds(system: DrillString, q_max: float) -> tuple[float, ...]
     return _thresholds_cached(system.params, system.loop, float(q_max))
 
 
+SPEED_LOOP_SLOPE_LIMIT = 1e3
+"""The friction slopes scanned for the first loss of stability under a speed loop."""
+
+
 def hopf_friction_slope(system: DrillString) -> float:
     """``q_H``: the friction slope ``-dT_b/dw`` at which the rotation loses stability (Hopf),
-    for the torque-driven string or under its speed loop."""
-    return _hopf_slope_cached(system.params, system.loop)
+    for the torque-driven string or under its speed loop. Under a speed loop the rotation
+    can regain stability at larger slopes, so the first sign change of
+    :func:`stability_thresholds` is taken there (a search by doubling can step over an
+    unstable interval); the torque-driven search is the paper's, unchanged."""
+    if system.loop is None:
+        return _hopf_slope_cached(system.params, None)
+    thresholds = stability_thresholds(system, SPEED_LOOP_SLOPE_LIMIT)
+    if not thresholds:
+        raise NoHopfError(
+            f"the held rotation keeps its stability up to the friction slope "
+            f"{SPEED_LOOP_SLOPE_LIMIT:g}"
+        )
+    return thresholds[0]
