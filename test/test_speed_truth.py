@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from drillstring_twin.analysis.boundary_model import BoundaryCoverageError
+from drillstring_twin.analysis.parallel import Executor, run_tasks
 from drillstring_twin.analysis.speed_boundary_compute import (
     SHIPPED_SPEED_MAPS,
     speed_boundary_name,
@@ -25,9 +26,9 @@ from drillstring_twin.analysis.speed_boundary_file import SpeedBoundaryKey, read
 from drillstring_twin.analysis.speed_boundary_model import SpeedBoundaries
 from drillstring_twin.analysis.speed_verification import (
     SpeedRunSettings,
-    reached_attractors,
+    reached_attractors_task,
 )
-from drillstring_twin.model import CONTROLLERS, SpeedPoint, load_rig, override_rig
+from drillstring_twin.model import CONTROLLERS, Regime, SpeedPoint, load_rig, override_rig
 
 ROOT = Path(__file__).resolve().parents[1]
 LINE_POINTS = 121  # where the regions along a line are looked up
@@ -94,19 +95,40 @@ CASES = [
 ]
 
 
+@pytest.fixture(scope="module")
+def reached() -> dict[tuple[str, int, str], list[tuple[SpeedPoint, dict[str, Regime]]]]:
+    """Every case's sweep points and what simulation reaches there, run on both cores."""
+    cases, tasks = [], []
+    for case in CASES:
+        boundaries = _map(*case)
+        loop = boundaries.system.loop
+        assert loop is not None
+        for point in _sweep_points(boundaries):
+            cases.append((case, point))
+            tasks.append((boundaries.params, loop, point, boundaries.si_scale, RUNS))
+    found: dict[tuple[str, int, str], list[tuple[SpeedPoint, dict[str, Regime]]]] = {
+        case: [] for case in CASES
+    }
+    executor = Executor(local="processes", workers=2)
+    for index, regimes in sorted(run_tasks(reached_attractors_task, tasks, executor)):
+        case, point = cases[index]
+        found[case].append((point, regimes))
+    return found
+
+
 @pytest.mark.parametrize(("rig_name", "n", "controller"), CASES)
 def test_the_claimed_attractors_are_what_simulation_reaches(
-    rig_name: str, n: int, controller: str
+    rig_name: str, n: int, controller: str,
+    reached: dict[tuple[str, int, str], list[tuple[SpeedPoint, dict[str, Regime]]]],
 ) -> None:
     boundaries = _map(rig_name, n, controller)
     scale = boundaries.si_scale
-    points = _sweep_points(boundaries)  # where the map answers (not where it says unknown)
-    assert points
-    for point in points:
+    runs = reached[rig_name, n, controller]  # where the map answers (not where it says unknown)
+    assert runs
+    for point, regimes in runs:
         claimed = {a.value for a in boundaries.attractors(point.setpoint, point.eps)}
-        reached = reached_attractors(boundaries.system, point, scale, RUNS)
-        found = {regime.value for regime in reached.values()}
+        found = {regime.value for regime in regimes.values()}
         rpm = scale.speed_to_si(point.setpoint) * 60.0 / (2.0 * math.pi)
         wob = scale.wob_to_si(point.eps)
         where = f"{rig_name} n={n} {controller} at {rpm:.1f} rpm, {wob:.0f} N"
-        assert found == claimed, f"{where}: map {sorted(claimed)}, simulation {reached}"
+        assert found == claimed, f"{where}: map {sorted(claimed)}, simulation {regimes}"

@@ -31,6 +31,7 @@ from ..model import (
     DrillString,
     HybridState,
     Mode,
+    ModelParameters,
     ParameterError,
     Regime,
     SIScale,
@@ -41,6 +42,7 @@ from ..model import (
 )
 from ..model.parameters import check_positive
 from ..model.speed_equilibria import held_rotation, held_sticking
+from ..model.top_drive import SpeedLoop
 
 ROTATION_KICK = 1.01
 STICKING_RELIEF = 0.98
@@ -176,3 +178,14 @@ def reached_attractors(
         name: reached_regime(system, point, start, scale, settings)
         for name, start in starts.items()
     }
+
+
+RunTask = tuple[ModelParameters, SpeedLoop, SpeedPoint, SIScale, SpeedRunSettings]
+"""What :func:`reached_attractors_task` takes: the string, its loop, the commands, the SI
+scale and the run settings (picklable, for :func:`.parallel.run_tasks`)."""
+
+
+def reached_attractors_task(task: RunTask) -> dict[str, Regime]:
+    """:func:`reached_attractors` as a task for :func:`.parallel.run_tasks`."""
+    params, loop, point, scale, settings = task
+    return reached_attractors(DrillString(params, loop), point, scale, settings)
