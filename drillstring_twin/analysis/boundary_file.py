@@ -67,6 +67,7 @@ from .boundary_model import (
     STICK_SLIP_CURVES,
     Boundaries,
     Curve,
+    Provenance,
     closed_form_curves,
 )
 from .boundary_records import MAX_PIPES
@@ -158,6 +159,18 @@ def _curve_record(curve: Curve, scale: SIScale) -> dict[str, Any]:
     }
 
 
+def provenance_record(provenance: Provenance) -> dict[str, Any]:
+    """The ``provenance`` record of a boundary file (either format version)."""
+    return {
+        "command": provenance.command,
+        "package_version": provenance.package_version,
+        "created_utc": provenance.created_utc,
+        "computation_time_s": dict(provenance.computation_time_s),
+        "executor": provenance.executor,
+        "interrupted": provenance.interrupted,
+    }
+
+
 def to_document(boundaries: Boundaries) -> dict[str, Any]:
     """The JSON document of ``boundaries`` (with its content hash)."""
     scale = boundaries.si_scale
@@ -195,14 +208,7 @@ def to_document(boundaries: Boundaries) -> dict[str, Any]:
             "error_bound_ups": interpolation.error_bound_ups,
             "note": interpolation.error_bound_note,
         },
-        "provenance": {
-            "command": provenance.command,
-            "package_version": provenance.package_version,
-            "created_utc": provenance.created_utc,
-            "computation_time_s": dict(provenance.computation_time_s),
-            "executor": provenance.executor,
-            "interrupted": provenance.interrupted,
-        },
+        "provenance": provenance_record(provenance),
     }
     document["content_sha256"] = sha256_of(document)
     return document

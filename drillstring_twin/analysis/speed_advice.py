@@ -49,14 +49,13 @@ from .advice import (
 from .boundaries import ATTRACTORS, ROTATION, BoundaryCoverageError
 from .boundary_file import BoundaryFileError
 from .speed_boundary_file import SpeedBoundaryKey, read_speed_boundaries
-from .speed_boundary_model import SpeedBoundaries
+from .speed_boundary_model import SpeedBoundaries, inner_edge
 from .twin_inputs import PipeCountTracker, SpeedTwin
 
 RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 DRIVE_MODE_FIELD = "drive_mode"
 SEARCH_POINTS = 201
 """Commands scanned along one axis for the nearest qualifying one (then bisected)."""
-_BISECTIONS = 40
 TORQUE_ONLY_KEYS = (
     "surface_torque_nm", "monostable_rotation_torque_nm", "monostable_margin_nm",
     "recommended_surface_torque_nm", "recommended_torque_change_nm", "recommended_margin_nm",
@@ -307,14 +306,7 @@ def _nearest(
     neighbour = index - 1 if x0 < best else index + 1
     if not 0 <= neighbour < grid.size:
         return best
-    bad = float(grid[neighbour])
-    for _ in range(_BISECTIONS):
-        middle = 0.5 * (best + bad)
-        if inside(middle):
-            best = middle
-        else:
-            bad = middle
-    return best
+    return inner_edge(inside, best, float(grid[neighbour]))
 
 
 class _Rules:

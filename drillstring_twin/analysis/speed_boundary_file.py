@@ -59,6 +59,7 @@ from .boundary_file import (
     parameter_record,
     parameters_sha256,
     parse_document,
+    provenance_record,
     read_parameters,
     sha256_of,
     si_record,
@@ -171,14 +172,7 @@ def to_speed_document(boundaries: SpeedBoundaries) -> dict[str, Any]:
         "curves": curves,
         "complete": boundaries.complete,
         "region_rules": SPEED_REGION_RULES,
-        "provenance": {
-            "command": provenance.command,
-            "package_version": provenance.package_version,
-            "created_utc": provenance.created_utc,
-            "computation_time_s": dict(provenance.computation_time_s),
-            "executor": provenance.executor,
-            "interrupted": provenance.interrupted,
-        },
+        "provenance": provenance_record(provenance),
     }
     document["content_sha256"] = sha256_of(document)
     return document

@@ -328,7 +328,7 @@ class SpeedBoundaries:
         edge = min([*levels, self.eps_range[1]])
         if edge <= self.eps_range[0]:
             return None
-        return _inner_edge(lambda e: self.monostable(setpoint, e), self.eps_range[0], edge)
+        return inner_edge(lambda e: self.monostable(setpoint, e), self.eps_range[0], edge)
 
     def monostable_rotation_setpoint(self, setpoint: float, eps: float) -> float | None:
         """The setpoint nearest to ``setpoint`` at which only constant rotation exists at
@@ -347,7 +347,7 @@ class SpeedBoundaries:
         if not good.any():
             return None
         nearest = float(grid[np.flatnonzero(good)[np.argmin(np.abs(grid[good] - setpoint))]])
-        return _inner_edge(lambda w: self.monostable(w, eps), nearest, setpoint)
+        return inner_edge(lambda w: self.monostable(w, eps), nearest, setpoint)
 
     def margins(self, setpoint: float, eps: float) -> tuple[SpeedMargin, ...]:
         """Margins from ``(setpoint, eps)`` to every curve present (:class:`SpeedMargin`)."""
@@ -383,7 +383,7 @@ class SpeedBoundaries:
         return value if math.isfinite(value) else math.nan
 
 
-def _inner_edge(inside: Callable[[float], bool], good: float, bad: float) -> float:
+def inner_edge(inside: Callable[[float], bool], good: float, bad: float) -> float:
     """The point nearest to ``bad`` still inside (``inside(good)`` is true), by bisection."""
     if inside(bad):
         return bad
