@@ -22,6 +22,7 @@ from .equilibria import (
 )
 from .hybrid import Commands, DrillString, EventKind, HybridState, Mode, OperatingPoint, SpeedPoint
 from .layout import StateLayout, state_layout
+from .measurement import measured_state
 from .modes import characteristic_impedance, first_natural_frequency, natural_frequencies
 from .parameters import ModelParameters, ParameterError, SIScale
 from .pipes import change_pipe_count
@@ -105,6 +106,7 @@ __all__ = [
     "hopf_friction_slope",
     "initial_state",
     "load_rig",
+    "measured_state",
     "natural_frequencies",
     "override_rig",
     "reflection_coefficient",
