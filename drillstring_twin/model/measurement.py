@@ -9,8 +9,10 @@ holds it there), a slipping one its signed speed.
 A speed loop's three states are not published. They are estimated so that the motor
 torque (the ``rotary_table`` effort) is reproduced: the band-passed torque at 0, the
 high-pass's slow state at the top link's torque (the filters at rest), and the integral
-from ``tau_m = Kp e + Ki int e`` (:func:`.kernel.motor_torque`). Their transients are
-lost; a prediction from the estimate is exact only once the filters have settled.
+from ``tau_m = Kp e + Ki int e`` (:func:`.kernel.motor_torque`); with the motor at a limit
+(0 or its maximum) the demand is not observed, and the integral is the anti-windup's rest
+``tau_m / Ki``. Their transients are lost; a prediction from the estimate is exact only
+once the loop has settled.
 """
 
 from __future__ import annotations
@@ -65,5 +67,8 @@ def measured_state(
     y[layout.loop + 1] = kernel.top_link_torque(y, system.kernel)
     if loop.ki > 0.0:
         error, _, _ = kernel.motor_torque(y, system.kernel, loop)
-        y[layout.loop] = (motor_torque - loop.kp * error) / loop.ki
+        saturated = motor_torque <= 0.0 or motor_torque >= loop.max_torque
+        # at a limit the demand is not observed: take the anti-windup's rest, where the
+        # back-calculation holds the demand at the limit plus Kp e (int e = tau_m / Ki)
+        y[layout.loop] = (motor_torque - (0.0 if saturated else loop.kp * error)) / loop.ki
     return HybridState(y, mode)
