@@ -328,13 +328,14 @@ def follow(
 class Prediction:
     """Where the ensemble went: the most frequent label, the fraction of members with each
     label, the median settling time of the members with the predicted label (NaN when it is
-    unresolved), and what it took (the nondimensional time the last undecided members were
-    followed, members, wall seconds)."""
+    unresolved), and what it took: the horizon asked for, how far the last undecided members
+    were followed (nondimensional), the members and the wall seconds."""
 
     predicted_attractor: str
     probabilities: dict[str, float]
     time_to_settle: float
     horizon: float
+    followed: float
     members: int
     compute_s: float
 
@@ -355,6 +356,6 @@ def predict(
     times = fates.settle_times[fates.codes == FATES.index(predicted)]
     settle = float(np.median(times)) if predicted != UNRESOLVED and times.size else math.nan
     return Prediction(
-        predicted, probabilities, settle, fates.simulated, settings.members,
+        predicted, probabilities, settle, settings.horizon, fates.simulated, settings.members,
         time.perf_counter() - started,
     )
