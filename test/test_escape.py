@@ -3,7 +3,8 @@ sticking equilibrium on the Fig. 4 sweep (n = 1, tristable at eps = 170), each f
 a temporary change that the stepper, run here independently from the state and from other
 phases of the motion, takes into constant rotation (the regime classifier) with the
 commands back exactly at the original ones; the cost is the least of the grid searched;
-bad input is refused with a clear message; tight bounds give None."""
+bad input is refused with a clear message; tight bounds give None. A speed-driven string
+(land_3000m, stiff PI) escapes stick-slip with a step of the setpoint."""
 
 from __future__ import annotations
 
@@ -23,6 +24,7 @@ from drillstring_twin.analysis.escape import (
     plan_escape,
     search_escape,
 )
+from drillstring_twin.analysis.lookahead import PredictionSettings
 from drillstring_twin.model import (
     Commands,
     DrillString,
@@ -37,9 +39,12 @@ from drillstring_twin.model import (
     advance_batch,
     classify,
     drill_string,
+    initial_state,
+    load_rig,
     simulate,
     sticking_state,
 )
+from drillstring_twin.resources import config_file
 
 P1 = OperatingPoint(ups=168.0, eps=235.0)
 FIG4 = OperatingPoint(ups=129.42, eps=170.0)
@@ -227,3 +232,55 @@ def test_inconsistent_input_is_refused(fig4: tuple[DrillString, HybridState]) ->
 def test_bad_settings_are_refused(values: dict[str, object], message: str) -> None:
     with pytest.raises(ParameterError, match=message):
         EscapeSettings(**values)  # type: ignore[arg-type]
+
+
+def test_a_speed_driven_string_escapes_stick_slip_with_a_step_of_the_setpoint() -> None:
+    """land_3000m under stiff PI at 50 rpm and 50 kN (rotation and stick-slip coexist): the
+    stick-slip period (5.3 s) is three T_slow of the closed loop and the certified ellipsoid
+    is reached only about 90 s after an escape, so the grid, phases and judge are longer
+    than the defaults (made for the torque-driven string)."""
+    rig = load_rig(config_file("rigs", "land_3000m.yaml"))
+    scale = rig.si_scale()
+    system = DrillString(rig.model_parameters(), rig.design_top_drive("stiff_pi").speed_loop(scale))
+    point = SpeedPoint(scale.speed_from_si(50.0 * escape.RPM), scale.wob_from_si(50e3))
+    rest = initial_state(system, point, "rest")
+    rest.y[system.layout.setpoint] = point.setpoint
+    result = advance_batch(system, rest.y[None, :], np.array([int(rest.mode)]), point,
+                           scale.time_from_si(60.0))
+    state = HybridState(result.y[0], Mode(int(result.mode[0])))
+    limits = ManeuverLimits(max_ups=0.0, min_eps=0.0,
+                            max_setpoint=scale.speed_from_si(150.0 * escape.RPM),
+                            max_duration=scale.time_from_si(60.0))
+    judge = PredictionSettings(horizon=scale.time_from_si(30.0),
+                               horizon_limit=scale.time_from_si(120.0), chunks=15)
+    settings = EscapeSettings(sizes=5, durations=5, ratio=1.4, largest_size=2.0,
+                              longest_duration=12.0, phases=4, phase_span=3.0, judge=judge,
+                              confirm_periods=80.0)
+    maneuver = plan_escape(system, state, point, limits, settings)
+    assert maneuver is not None and maneuver.confirmed
+    assert maneuver.kind in ("speed_pulse", "wob_relief") and maneuver.torque_change == 0.0
+    pulse = maneuver.pulse(point)
+    assert isinstance(pulse, SpeedPoint) and pulse.setpoint <= limits.max_setpoint
+    for offset_s in (0.0, 2.9):
+        stepper = Stepper(system, state)
+        if offset_s:
+            stepper.advance(scale.time_from_si(offset_s), point)
+        stepper.state.y[system.layout.setpoint] = pulse.setpoint  # a step, as planned
+        stepper.advance(maneuver.duration, pulse)
+        stepper.state.y[system.layout.setpoint] = point.setpoint
+        stepper.advance(scale.time_from_si(120.0), point)
+        window = simulate(system, stepper.state, point,
+                          stepper.state.time + scale.time_from_si(20.0), 0.01)
+        assert classify(window.bit_speed, 0.01).regime == Regime.CONSTANT_ROTATION
+        assert system.setpoint(stepper.state.y) == point.setpoint
+    with pytest.raises(ParameterError, match="holds the setpoint"):
+        plan_escape(system, _with_setpoint(system, state, 1.0), point, limits, settings)
+    with pytest.raises(ParameterError, match="above the limit max_setpoint"):
+        plan_escape(system, state, point, replace(limits, max_setpoint=point.setpoint / 2),
+                    settings)
+
+
+def _with_setpoint(system: DrillString, state: HybridState, setpoint: float) -> HybridState:
+    moved = state.copy()
+    moved.y[system.layout.setpoint] = setpoint
+    return moved

@@ -120,7 +120,8 @@ def _check_count(name: str, value: object, least: int) -> None:
 @dataclass(frozen=True)
 class EscapeSettings:
     """The search (module docstring): grid points per axis, their geometric ``ratio`` (also
-    the margin), the largest relative size, the longest duration (in ``T_slow``), phases,
+    the margin), the largest relative size, the longest duration (in ``T_slow``), phases
+and the time they span (in ``T_slow``),
     refined sizes, cells per wave, the judge (None: horizon ``T_slow`` in 8 pieces, up
     to 6 ``T_slow``), the confirmation run after the pulse (in ``T_slow``) and the families
 searched (None: every family of the string's drive)."""
@@ -131,6 +132,7 @@ searched (None: every family of the string's drive)."""
     largest_size: float = 1.0
     longest_duration: float = 2.0
     phases: int = 8
+    phase_span: float = 1.0
     refinements: int = 3
     wave: int = 12
     judge: PredictionSettings | None = None
@@ -145,6 +147,7 @@ searched (None: every family of the string's drive)."""
             raise ParameterError(f"ratio must be > 1, got {self.ratio}")
         check_positive("largest_size", self.largest_size)
         check_positive("longest_duration", self.longest_duration)
+        check_positive("phase_span", self.phase_span)
         check_positive("confirm_periods", self.confirm_periods)
         if self.families is not None and (not self.families or any(
                 kind not in (*TORQUE_FAMILIES, *SPEED_FAMILIES) for kind in self.families)):
@@ -260,15 +263,14 @@ def _hold_setpoint(system: DrillString, states: FloatArray, point: Commands) -> 
 
 
 def phase_states(system: DrillString, state: HybridState, point: Commands, phases: int,
-                 max_step: float) -> tuple[FloatArray, IntArray]:
-    """The current state advanced at ``point`` by ``k T_slow / phases`` (module docstring);
+                 span: float, max_step: float) -> tuple[FloatArray, IntArray]:
+    """The current state advanced at ``point`` by ``k span / phases`` (module docstring);
     states equal to an earlier one are merged."""
-    period = slowest_stick_period(system)
     states = [state.y.copy()]
     modes = [int(state.mode)]
     y, mode = state.y[None, :].copy(), np.array([int(state.mode)], dtype=np.int64)
     for _ in range(phases - 1):
-        result = advance_batch(system, y, mode, point, period / phases, max_step)
+        result = advance_batch(system, y, mode, point, span / phases, max_step)
         y, mode = result.y, result.mode
         scale = max(1.0, float(np.max(np.abs(system.reduced(y[0])))))
         if not any(m == int(mode[0]) and float(np.max(np.abs(
@@ -327,7 +329,8 @@ class _Search:
         self.attractors = attractors
         period = slowest_stick_period(system)
         self.judge = settings.judging(period)
-        self.start = phase_states(system, state, point, settings.phases, self.judge.max_step)
+        self.start = phase_states(system, state, point, settings.phases,
+                                  settings.phase_span * period, self.judge.max_step)
         top = min(settings.longest_duration * period, limits.max_duration)
         self.durations = top / settings.ratio ** np.arange(settings.durations - 1, -1, -1.0)
         families = settings.searched(point)
