@@ -1,44 +1,42 @@
 """Escape maneuvers: the least temporary change of the commands that takes the string from
 stick-slip or sticking into the basin of constant rotation (issue 13).
 
-At a fixed operating point inside a multistable region the commands are changed for a
-while (the *pulse*) and then return **exactly** to what they were. Families:
+At a fixed operating point inside a multistable region the commands change for a while
+(the *pulse*), then return **exactly** to what they were. Families:
 
-- ``torque_pulse``: the surface torque ``ups`` raised by an amount (torque-driven);
+- ``torque_pulse``: the surface torque ``ups`` raised (torque-driven);
 - ``wob_relief``: the weight on bit ``eps`` lowered (a lift-off), either drive;
-- ``combined``: both at once, with the same relative size (torque-driven);
-- ``speed_pulse``: the speed setpoint raised (speed-driven). The pulse is a **step** of the
-  setpoint, no ramp: the state's setpoint is set to the pulse's for the pulse and back
-  afterwards (a batch holds the setpoint; a ramping twin takes the setpoint in a little
-  later and leaves it a little later).
+- ``combined``: both at once, by the same relative size (torque-driven);
+- ``speed_pulse``: the speed setpoint raised (speed-driven), as a **step**, no ramp: the
+  state's setpoint is set to the pulse's and back afterwards (a batch holds its setpoint;
+  a twin that ramps takes the pulse in and out a little later).
 
-**Cost** = relative size x duration: the size is ``|delta| / |command|`` (``combined``: the
-sum of both), the duration in model time. The largest sizes come from
-:class:`ManeuverLimits`.
+**Cost** = relative size x duration (model time); the size is ``|delta| / |command|``
+(``combined``: the sum of both). The largest sizes come from :class:`ManeuverLimits`.
 
-**Search.** A geometric grid per family: sizes ``r_top / ratio^k`` and durations
-``d_top / ratio^k`` (``d_top`` = ``longest_duration`` slowest stick periods ``T_slow``,
-at most ``max_duration``). For each size the pulse is advanced once with
-:func:`~drillstring_twin.model.advance_batch` and snapshot at every duration; snapshots
-are judged together at the original commands with :func:`.lookahead.follow`: a cell
-*succeeds* when every member is certified ``constant_rotation``. Cells are judged in
-waves in order of cost, so the search stops at the first wave holding an accepted cell
-(every cheaper cell has been judged by then). The best cell's size is then refined:
-``refinements`` sizes spaced geometrically between it and the next smaller grid size,
-judged together (one round instead of a bisection's sequence).
+**Search.** A geometric grid per family: sizes ``r_top / ratio^k``, durations
+``d_top / ratio^k`` (``d_top``: ``longest_duration`` slowest stick periods ``T_slow``,
+at most ``max_duration``). Each size's pulse is advanced once with
+:func:`~drillstring_twin.model.advance_batch` and snapshot at every duration; snapshots are
+judged together at the original commands with :func:`.lookahead.follow` (in rounds of the
+judge's horizon, dropping the members of cells already failed): a cell *succeeds* when
+every member is certified ``constant_rotation``. Cells are judged in waves in order of
+cost; the search stops after the first wave holding an accepted cell (every cheaper cell
+has been judged, so it is a cheapest one). Its size is then refined: ``refinements``
+sizes spaced geometrically down to the next grid size, judged together in one round.
 
-**Robustness.** The plan is executed some time after it was planned, so every cell is
-judged from ``phases`` states: the current state advanced at the original commands by
-``k T_slow / phases``, ``k = 0 ... phases - 1`` (identical states merged: a stuck
-equilibrium has one phase). **Margin:** a cell is *accepted* only when it and its two
-cheaper neighbours, the size divided by ``ratio`` and the duration divided by ``ratio``,
-succeed from every phase, so a pulse executed weaker or shorter by that factor still
-escapes. Cells on the smallest size or duration of the grid only serve as neighbours.
+**Robustness.** A plan is executed some time after it was made, so every cell is judged
+from ``phases`` states: the current state advanced at the original commands by
+``k phase_span T_slow / phases`` (identical states merged: a stuck equilibrium has one).
+**Margin:** a cell is *accepted* only when it and its two cheaper neighbours, the size
+and the duration divided by ``ratio``, succeed from every phase, so a pulse executed
+that much weaker or shorter still escapes. Cells on the grid's smallest size or
+duration only serve as neighbours.
 
-**Confirmation.** The chosen maneuver is simulated with the :class:`~.model.Stepper` (its
-default step, not the batch's) from the current state: the pulse, then the original
-commands; it is ``confirmed`` when the end is inside the rotation's certified ellipsoid
-or :func:`~.model.classify` calls a final window constant rotation.
+**Confirmation.** The chosen maneuver is run with the :class:`~.model.Stepper` (its own
+step) from the current state: the pulse, then the original commands; it is ``confirmed``
+when the end is inside the rotation's certified ellipsoid or :func:`~.model.classify`
+calls a final window constant rotation.
 """
 
 from __future__ import annotations
@@ -134,7 +132,7 @@ searched (None: every family of the string's drive)."""
     phases: int = 8
     phase_span: float = 1.0
     refinements: int = 3
-    wave: int = 12
+    wave: int = 16
     judge: PredictionSettings | None = None
     confirm_periods: float = 10.0
     families: tuple[ManeuverKind, ...] | None = None
@@ -428,10 +426,6 @@ def _grid_search(search: _Search, exhaustive: bool) -> list[Candidate]:
     while position < len(cells):
         wave = cells[position : position + search.settings.wave]
         position += len(wave)
-        while position < len(cells) and math.isclose(
-                cost(cells[position]), cost(wave[-1]), rel_tol=1e-12):
-            wave.append(cells[position])  # finish a group of equal cost
-            position += 1
         search.judge_cells([(kind, search.size(kind, i), j) for kind, i, j in wave])
         judged.extend(wave)
         if not exhaustive and any(search.grid_accepted(*cell) for cell in wave):
@@ -445,10 +439,10 @@ def _grid_search(search: _Search, exhaustive: bool) -> list[Candidate]:
 
 
 def _refine(search: _Search, best: list[Candidate]) -> list[Candidate]:
-    """Refine the size of each family's best accepted cell that could beat the overall
-    best: ``refinements`` sizes spaced geometrically between its grid size and the next
-    smaller one, judged together (with their cheaper neighbours) in one round. The
-    accepted refinements, each family's smallest."""
+    """Refine the size of each family's cheapest accepted cell that could beat the overall
+    cheapest: ``refinements`` sizes spaced geometrically between it and the next smaller
+    grid size, judged together (with their cheaper neighbours) in one round. The accepted
+    ones."""
     ratio = search.settings.ratio
     steps = search.settings.refinements
     least = min(c.cost for c in best)
@@ -511,7 +505,8 @@ def _search(system: DrillString, state: HybridState, point: Commands, limits: Ma
     if not isinstance(state, HybridState):
         raise ParameterError(f"state must be a HybridState, got {type(state).__name__}")
     try:
-        system.check_state(np.asarray(state.y, dtype=np.float64), Mode(int(state.mode)))
+        state = HybridState(np.array(state.y, dtype=np.float64), Mode(int(state.mode)))
+        system.check_state(state.y, state.mode)
     except (ValueError, TypeError) as error:
         raise ParameterError(f"the state is not a state of this string: {error}") from None
     if isinstance(point, SpeedPoint) and state.y[system.layout.setpoint] != point.setpoint:
