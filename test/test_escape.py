@@ -273,6 +273,8 @@ def test_a_speed_driven_string_escapes_stick_slip_with_a_step_of_the_setpoint() 
                           stepper.state.time + scale.time_from_si(20.0), 0.01)
         assert classify(window.bit_speed, 0.01).regime == Regime.CONSTANT_ROTATION
         assert system.setpoint(stepper.state.y) == point.setpoint
+    untouched = simulate(system, state, point, scale.time_from_si(140.0), 0.01)
+    assert classify(untouched.bit_speed[-2000:], 0.01).regime == Regime.STICK_SLIP
     with pytest.raises(ParameterError, match="holds the setpoint"):
         plan_escape(system, _with_setpoint(system, state, 1.0), point, limits, settings)
     with pytest.raises(ParameterError, match="above the limit max_setpoint"):

@@ -22,8 +22,10 @@ judged together at the original commands with :func:`.lookahead.follow` (in roun
 judge's horizon, dropping the members of cells already failed): a cell *succeeds* when
 every member is certified ``constant_rotation``. Cells are judged in waves in order of
 cost; the search stops after the first wave holding an accepted cell (every cheaper cell
-has been judged, so it is a cheapest one). Its size is then refined: ``refinements``
-sizes spaced geometrically down to the next grid size, judged together in one round.
+has been judged, so it is a cheapest one), adding the dearer cells that refinement could
+bring below it and whose cheaper neighbours succeeded. Each family's cheapest accepted
+cell is then refined: ``refinements`` sizes spaced geometrically down to the next grid
+size, judged together.
 
 **Robustness.** A plan is executed some time after it was made, so every cell is judged
 from ``phases`` states: the current state advanced at the original commands by
@@ -100,9 +102,7 @@ class ManeuverLimits:
         if point.eps < self.min_eps:
             raise ParameterError(f"the WOB {point.eps} is below the limit min_eps {self.min_eps}")
         if isinstance(point, OperatingPoint) and point.ups > self.max_ups:
-            raise ParameterError(
-                f"the torque {point.ups} is above the limit max_ups {self.max_ups}"
-            )
+            raise ParameterError(f"torque {point.ups} is above the limit max_ups {self.max_ups}")
         if isinstance(point, SpeedPoint) and point.setpoint > self.max_setpoint:
             raise ParameterError(
                 f"the setpoint {point.setpoint} is above the limit max_setpoint "
@@ -118,11 +118,10 @@ def _check_count(name: str, value: object, least: int) -> None:
 @dataclass(frozen=True)
 class EscapeSettings:
     """The search (module docstring): grid points per axis, their geometric ``ratio`` (also
-    the margin), the largest relative size, the longest duration (in ``T_slow``), phases
-and the time they span (in ``T_slow``),
-    refined sizes, cells per wave, the judge (None: horizon ``T_slow`` in 8 pieces, up
-    to 6 ``T_slow``), the confirmation run after the pulse (in ``T_slow``) and the families
-searched (None: every family of the string's drive)."""
+    the margin), the largest relative size, the longest duration and the span of the
+    phases (in ``T_slow``), phases, refined sizes, cells per wave, the judge (None: horizon
+    ``T_slow`` in 8 pieces, up to 6 ``T_slow``), the confirmation run after the pulse (in
+    ``T_slow``) and the families searched (None: every family of the string's drive)."""
 
     sizes: int = 8
     durations: int = 9
@@ -153,15 +152,13 @@ searched (None: every family of the string's drive)."""
 
     def searched(self, point: Commands) -> tuple[ManeuverKind, ...]:
         """The families searched at ``point`` (ParameterError if one needs the other drive)."""
-        allowed = TORQUE_FAMILIES if isinstance(point, OperatingPoint) else SPEED_FAMILIES
-        if self.families is None:
-            return allowed
-        wrong = [kind for kind in self.families if kind not in allowed]
-        if wrong:
-            raise ParameterError(f"{', '.join(wrong)} needs the other drive (the string is "
-                                 f"{'torque' if isinstance(point, OperatingPoint) else 'speed'}"
-                                 "-driven)")
-        return self.families
+        torque = isinstance(point, OperatingPoint)
+        allowed = TORQUE_FAMILIES if torque else SPEED_FAMILIES
+        for kind in self.families or ():
+            if kind not in allowed:
+                drive = "torque" if torque else "speed"
+                raise ParameterError(f"{kind} needs the other drive (this one is {drive})")
+        return self.families or allowed
 
     def judging(self, period: float) -> PredictionSettings:
         """The judge's settings for a string of slowest stick period ``period``."""
@@ -414,21 +411,31 @@ class _Search:
 
 
 def _grid_search(search: _Search, exhaustive: bool) -> list[Candidate]:
-    """Judge the grid in waves of cost until one holds an accepted cell (``exhaustive``:
-    the whole grid); the candidates judged, cheapest first."""
+    """Judge the grid in waves of cost until one holds an accepted cell, then the dearer
+    cells that refinement could still bring below it and whose cheaper neighbours
+    succeeded (``exhaustive``: the whole grid); the candidates judged."""
     cells = search.grid()
 
     def cost(cell: tuple[ManeuverKind, int, int]) -> float:
         return search.cost(cell[0], search.size(cell[0], cell[1]), cell[2])
+
+    def judge(wave: list[tuple[ManeuverKind, int, int]]) -> None:
+        search.judge_cells([(kind, search.size(kind, i), j) for kind, i, j in wave])
+        judged.extend(wave)
 
     judged: list[tuple[ManeuverKind, int, int]] = []
     position = 0
     while position < len(cells):
         wave = cells[position : position + search.settings.wave]
         position += len(wave)
-        search.judge_cells([(kind, search.size(kind, i), j) for kind, i, j in wave])
-        judged.extend(wave)
+        judge(wave)
         if not exhaustive and any(search.grid_accepted(*cell) for cell in wave):
+            least = min(cost(c) for c in wave if search.grid_accepted(*c))
+            reach = search.settings.ratio ** (1.0 - 1.0 / (search.settings.refinements + 1))
+            judge([(kind, i, j) for kind, i, j in cells[position:]
+                   if cost((kind, i, j)) < reach * least and i > 0 and j > 0
+                   and search.success[(kind, search.size(kind, i - 1), j)]
+                   and search.success[(kind, search.size(kind, i), j - 1)]])
             break
     return [
         Candidate(kind, search.size(kind, i), float(search.durations[j]), cost((kind, i, j)),
