@@ -75,9 +75,11 @@ def _expected_mode(bit_speed: float) -> Mode:
 
 def _check_round_trip(system: DrillString, y: np.ndarray, estimate: np.ndarray) -> None:
     layout = system.layout
-    scale = max(1.0, float(np.max(np.abs(system.angles(y)))))
-    np.testing.assert_allclose(  # angle differences: rounding of the angles only
-        system.twists(estimate), system.twists(y), rtol=0.0, atol=8 * np.finfo(float).eps * scale
+    # angle differences: the rounding of the angles' sums only
+    scale = abs(float(y[layout.bit_angle])) + float(np.sum(np.abs(system.twists(y))))
+    tolerance = 2 * system.n_disks * np.finfo(float).eps * max(1.0, scale)
+    np.testing.assert_allclose(
+        system.twists(estimate), system.twists(y), rtol=0.0, atol=tolerance
     )
     np.testing.assert_array_equal(system.speeds(estimate), system.speeds(y))
     assert estimate[layout.bit_angle] == y[layout.bit_angle]
@@ -125,7 +127,7 @@ def test_a_speed_driven_state_reproduces_its_motor_torque(
     assert system.motor_torque(state.y) == pytest.approx(torque, rel=1e-12)
     band_passed = state.y[layout.loop + 2]
     assert band_passed == 0.0  # the filters at rest: the top link's torque is their input
-    top_link = float(system.link_torques(y)[0])
+    top_link = float(system.link_torques(state.y)[0])  # (of the twists the angles give)
     assert state.y[layout.loop + 1] == pytest.approx(top_link, rel=1e-12, abs=1e-12)
 
 
