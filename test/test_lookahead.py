@@ -26,6 +26,7 @@ from drillstring_twin.analysis.boundaries import ROTATION, STICK_SLIP, STICKING
 from drillstring_twin.analysis.boundary_file import read_boundaries
 from drillstring_twin.analysis.lookahead import (
     FATES,
+    ROTATION_SPEED_MARGIN,
     UNRESOLVED,
     Ellipsoid,
     PredictionSettings,
@@ -207,9 +208,12 @@ def test_the_rotation_ellipsoid_is_invariant_and_converges(n: int, point: Operat
     assert rotation is not None and ellipsoid is not None
     assert ellipsoid.contains(rotation.state.y[None, :])[0]
     rng = np.random.default_rng(5)
-    gradient_bound = np.linalg.solve(ellipsoid.matrix, np.eye(ellipsoid.indices.size)[
+    fastest = np.linalg.solve(ellipsoid.matrix, np.eye(ellipsoid.indices.size)[
         system.layout.bit_speed])  # the point of the ellipsoid with the largest bit speed
-    directions = [gradient_bound, -gradient_bound] + [
+    top = _on_level(ellipsoid.matrix, ellipsoid.level, fastest, 1.0)
+    bit = int(np.flatnonzero(ellipsoid.indices == system.layout.bit_speed)[0])
+    assert top[bit] == pytest.approx(ROTATION_SPEED_MARGIN * rotation.speed, rel=1e-9)
+    directions = [fastest, -fastest] + [
         rng.standard_normal(ellipsoid.indices.size) for _ in range(4)
     ]
     for direction in directions:
