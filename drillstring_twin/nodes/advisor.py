@@ -36,7 +36,7 @@ import sys
 import time
 from collections import deque
 from collections.abc import Mapping
-from dataclasses import dataclass, fields, replace
+from dataclasses import replace
 from typing import Any
 
 import rclpy
@@ -55,7 +55,6 @@ from std_msgs.msg import Float64, String
 from drillstring_twin.analysis.advice import (
     UNKNOWN,
     Advice,
-    AdviceSettings,
     BoundaryLibrary,
     Command,
     Level,
@@ -70,12 +69,13 @@ from drillstring_twin.analysis.twin_inputs import (
     PipeCountTracker,
     published_drive_mode,
 )
-from drillstring_twin.model import ModelParameters, ParameterError, Regime, SIScale
+from drillstring_twin.model import ParameterError, Regime
 from drillstring_twin.model.pipes import DiskNamesError
 from drillstring_twin.output import write_json
 
-from ..resources import config_file
-from .advisor_speed import SPEED_SPECS, SpeedConfig, SpeedMode
+from .advisor_config import ADVISOR_SPECS, AdvisorConfig, config_refusal
+from .advisor_lookahead import LookAhead
+from .advisor_speed import SpeedMode
 from .interface import (
     ADVISOR_NODE_NAME,
     ADVISORY_TOPIC,
@@ -92,10 +92,9 @@ from .interface import (
     SURFACE_TORQUE_TOPIC,
     WOB_TOPIC,
 )
-from .parameter_spec import Apply, ParameterSpec, ParameterValue
+from .parameter_spec import ParameterValue
 from .parameters import ParameterGate
 from .runtime import spin_until_shutdown
-from .simulator_settings import PARAMETER_SPECS
 
 HEARTBEAT_PERIOD_S = 1.0
 """Wall-clock period of the advisory heartbeat."""
@@ -125,124 +124,6 @@ SAMPLE_PERIOD_S = 0.05
 on a helper node whose executor is only polled at this period, so the kHz stream (at high
 real-time factors) wakes nothing in between: DDS keeps the latest sample."""
 
-_MODEL_NAMES = tuple(f.name for f in fields(ModelParameters) if f.name != "n_pipes")
-_SCALE_NAMES = tuple(f.name for f in fields(SIScale))
-_LIMIT_NAMES = ("min_surface_torque_nm", "max_surface_torque_nm", "min_wob_n", "max_wob_n")
-_INITIAL_NAMES = ("initial_surface_torque_nm", "initial_wob_n", "initial_surface_speed_rad_s")
-
-ADVISOR_SPECS: dict[str, ParameterSpec] = {
-    name: replace(PARAMETER_SPECS[name], apply=Apply.NEXT_ADVISORY)
-    for name in _MODEL_NAMES + _SCALE_NAMES + _LIMIT_NAMES + ("max_surface_speed_rad_s",)
-} | {
-    name: replace(PARAMETER_SPECS[name], apply=Apply.START_UP) for name in _INITIAL_NAMES
-} | {
-    spec.name: spec
-    for spec in (
-        ParameterSpec(
-            "boundaries_path", str(config_file("boundaries")), "-",
-            "boundary file, or a directory whose *.json files are used (one per pipe count)",
-            apply=Apply.NEXT_ADVISORY,
-        ),
-        ParameterSpec(
-            "margin_torque_nm", 100.0, "N m",
-            "torque margin the recommendation keeps above the monostable-rotation boundary",
-            0.0, 1e5, apply=Apply.NEXT_ADVISORY,
-        ),
-        ParameterSpec(
-            "margin_wob_n", 1000.0, "N",
-            "WOB margin the recommendation keeps from the monostable-rotation boundary",
-            0.0, 1e6, apply=Apply.NEXT_ADVISORY,
-        ),
-        ParameterSpec(
-            "auto_apply", False, "-",
-            "publish the recommendation on cmd/surface_torque and cmd/wob (rate limited)",
-            apply=Apply.NEXT_ADVISORY,
-        ),
-        ParameterSpec(
-            "torque_rate_limit_nm_s", 50.0, "N m/s",
-            "fastest change of the surface torque command with auto_apply", 1e-3, 1e6,
-            apply=Apply.NEXT_ADVISORY,
-        ),
-        ParameterSpec(
-            "wob_rate_limit_n_s", 500.0, "N/s",
-            "fastest change of the WOB command with auto_apply", 1e-3, 1e7,
-            apply=Apply.NEXT_ADVISORY,
-        ),
-        ParameterSpec(
-            "auto_apply_rate_hz", 10.0, "Hz of the node's clock",
-            "how often auto_apply publishes a step towards the recommendation", 0.1, 1000.0,
-            apply=Apply.START_UP,
-        ),
-        ParameterSpec(
-            "summary_json", "", "-",
-            "at exit, also write the level/region changes to this JSON file ('' for none, "
-            "'-' for standard output)", apply=Apply.START_UP,
-        ),
-        ParameterSpec(
-            "history_limit", 1000, "changes",
-            "changes of level or region kept for the exit summary (the first half and the "
-            "latest half; those between are counted)", 2, 1_000_000, apply=Apply.START_UP,
-        ),
-    )
-} | SPEED_SPECS
-"""Every parameter of the advisor node: the simulator's model, scale, limit and
-initial-command parameters (same specs; the initial commands at start-up only) and the
-advisor's own (those for a speed-driven twin in :data:`.advisor_speed.SPEED_SPECS`)."""
-
-
-@dataclass(frozen=True)
-class AdvisorConfig:
-    """A validated set of advisor parameters."""
-
-    params: ModelParameters  # n_pipes is a placeholder: the pipe count follows joint_states
-    scale: SIScale
-    settings: AdviceSettings
-    boundaries_path: str
-    initial_command: Command
-    auto_apply: bool
-    torque_rate_limit_nm_s: float
-    wob_rate_limit_n_s: float
-    auto_apply_rate_hz: float
-    summary_json: str
-    history_limit: int
-    speed: SpeedConfig
-
-    @classmethod
-    def from_values(cls, values: Mapping[str, Any]) -> AdvisorConfig:
-        """Validate a complete set of values; raise ParameterError with the reason."""
-        for name, spec in ADVISOR_SPECS.items():
-            reason = spec.refusal(values[name])
-            if reason is not None:
-                raise ParameterError(reason)
-        settings = AdviceSettings(
-            values["margin_torque_nm"], values["margin_wob_n"],
-            *(values[name] for name in _LIMIT_NAMES),
-        )
-        initial = Command(values["initial_surface_torque_nm"], values["initial_wob_n"])
-        reason = settings.command_refusal(initial.surface_torque_nm, initial.wob_n)
-        if reason is not None:
-            raise ParameterError(f"initial command: {reason}")
-        if not str(values["boundaries_path"]).strip():
-            raise ParameterError("boundaries_path must not be empty")
-        return cls(
-            ModelParameters(**{name: values[name] for name in _MODEL_NAMES}),
-            SIScale(**{name: values[name] for name in _SCALE_NAMES}),
-            settings, str(values["boundaries_path"]), initial, values["auto_apply"],
-            values["torque_rate_limit_nm_s"], values["wob_rate_limit_n_s"],
-            values["auto_apply_rate_hz"], values["summary_json"], values["history_limit"],
-            SpeedConfig.from_values(values),
-        )
-
-
-def _config_refusal(values: Mapping[str, ParameterValue]) -> str | None:
-    """Why a full set of advisor parameter values is refused, or None."""
-    try:
-        AdvisorConfig.from_values(values)
-    except ParameterError as error:
-        return str(error)
-    return None
-
-
 def model_status_values(message: DiagnosticArray) -> tuple[dict[str, str], str] | None:
     """The last ``<simulator>: model parameters`` status of a /diagnostics message, as
     (values by key, status name); None if it has none."""
@@ -262,7 +143,7 @@ class AdvisorNode(Node):
         self._logger = self.get_logger()  # type: ignore[no-untyped-call]
         self._parameters_rejected = 0
         self._gate = ParameterGate(
-            self, ADVISOR_SPECS, _config_refusal, self._accept_parameters, self._refuse_parameter
+            self, ADVISOR_SPECS, config_refusal, self._accept_parameters, self._refuse_parameter
         )
         self._config = AdvisorConfig.from_values(self._gate.values)  # raises ParameterError
         self._library = self._load_library(self._config)
@@ -321,6 +202,7 @@ class AdvisorNode(Node):
         self._cap_timer = self.create_timer(MIN_ADVISORY_INTERVAL_S, self._flush, clock=steady)
         self._cap_timer.cancel()  # one-shot: armed while a change waits
         self.create_timer(1.0 / self._config.auto_apply_rate_hz, self._auto_apply_step)
+        self._lookahead = LookAhead(self) if self._config.lookahead.enabled else None
         self._logger.info(
             f"boundaries from {self._config.boundaries_path} (pipe counts "
             f"{self._library.pipe_counts or 'none'}), auto_apply {self._config.auto_apply}"
@@ -344,6 +226,7 @@ class AdvisorNode(Node):
         else:
             self._command, self._rejected = candidate, None
             self._command_source = "cmd topics"
+            self.foreign_command()
         self.changed()
 
     def _own_echo(self, axis: str, value: float) -> bool:
@@ -425,7 +308,9 @@ class AdvisorNode(Node):
             self.changed()
 
     def destroy_node(self) -> None:
-        """Destroy the joint_states helper node too."""
+        """Destroy the joint_states helper node too (and stop the look-ahead's worker)."""
+        if self._lookahead is not None:
+            self._lookahead.stop()
         self._sampler_executor.shutdown(timeout_sec=1.0)
         self._sampler.destroy_node()
         super().destroy_node()  # type: ignore[no-untyped-call]
@@ -440,6 +325,8 @@ class AdvisorNode(Node):
             self._logger.warning(f"{JOINT_STATES_TOPIC} ignored: {error}",
                                  throttle_duration_sec=1.0)
             return
+        if self._lookahead is not None and self.pipes.pipe_count == len(message.name) - 3:
+            self._lookahead.on_joint_states(message)
         if not changed:
             return
         for conflict in self.pipes.errors():
@@ -474,6 +361,47 @@ class AdvisorNode(Node):
     def config(self) -> AdvisorConfig:
         """The parameters in force."""
         return self._config
+
+    @property
+    def speed_mode(self) -> SpeedMode | None:
+        """The speed mode, while the twin is speed-driven."""
+        return self._speed
+
+    @property
+    def command(self) -> Command:
+        """The torque-mode command in force."""
+        return self._command
+
+    @property
+    def observed_regime(self) -> str:
+        """The twin's latest regime."""
+        return self._observed
+
+    @property
+    def twin_model_matches(self) -> bool:
+        """Whether the torque-driven twin's model parameters are known and match."""
+        return self._twin_model.matches
+
+    def foreign_command(self) -> None:
+        """A new command from the topics (not this node's): a running escape stops."""
+        if self._lookahead is not None:
+            self._lookahead.on_foreign_command()
+
+    def apply_own_command(self, command: Command | SpeedCommand, source: str) -> None:
+        """Publish a command of this node's on the command topics (the axes that change;
+        their echoes are ignored) and assess it."""
+        if isinstance(command, SpeedCommand):
+            if self._speed is not None:
+                self._speed.apply_own_command(command, source)
+            return
+        if command.surface_torque_nm != self._command.surface_torque_nm:
+            self._own["surface_torque"].append(command.surface_torque_nm)
+            self._torque_pub.publish(Float64(data=command.surface_torque_nm))
+        if command.wob_n != self._command.wob_n:
+            self.publish_wob(command.wob_n)
+        self._command, self._rejected = command, None
+        self._command_source = source
+        self.changed()
 
     def note_command(self, refusal: str | None) -> None:
         """Count a command received, and a refused one (logged)."""
@@ -529,6 +457,8 @@ class AdvisorNode(Node):
             "history_changes": str(self.history.total),
             "history_dropped": str(self.history.dropped),
         })
+        if self._lookahead is not None:
+            values.update(self._lookahead.advisory_values())
         status = DiagnosticStatus(
             level=bytes([int(advice.level)]), name=f"{self.get_name()}: advisory",
             message=advice.message, hardware_id="drillstring",
@@ -570,6 +500,8 @@ class AdvisorNode(Node):
         advice = self._advice
         if not config.auto_apply or advice is None or advice.recommendation is None:
             return
+        if self._lookahead is not None and self._lookahead.escape_active:
+            return
         period = 1.0 / config.auto_apply_rate_hz
         if isinstance(advice, SpeedAdvice):
             if self._speed is not None:
@@ -582,16 +514,8 @@ class AdvisorNode(Node):
             period if last is None else 1e-9 * (now_ns - last), period,
             config.torque_rate_limit_nm_s, config.wob_rate_limit_n_s,
         )
-        if step == self._command:
-            return
-        if step.surface_torque_nm != self._command.surface_torque_nm:
-            self._own["surface_torque"].append(step.surface_torque_nm)
-            self._torque_pub.publish(Float64(data=step.surface_torque_nm))
-        if step.wob_n != self._command.wob_n:
-            self.publish_wob(step.wob_n)
-        self._command, self._rejected = step, None
-        self._command_source = "advisor (auto_apply)"
-        self.changed()
+        if step != self._command:
+            self.apply_own_command(step, "advisor (auto_apply)")
 
     # -- parameters ----------------------------------------------------------------------
     def _refuse_parameter(self, reason: str) -> None:

@@ -169,6 +169,7 @@ class SpeedMode:
         else:
             self.command, self.rejected = candidate, None
             self.command_source = "cmd topics"
+            node.foreign_command()
         node.changed()
 
     # -- assessment and output -----------------------------------------------------------
@@ -193,13 +194,16 @@ class SpeedMode:
             self.command, advice.recommendation.command, elapsed_s, period_s,
             config.speed.speed_rate_limit_rad_s2, config.wob_rate_limit_n_s,
         )
-        if step == self.command:
-            return
-        if step.surface_speed_rad_s != self.command.surface_speed_rad_s:
-            self._own.append(step.surface_speed_rad_s)
-            self._speed_pub.publish(Float64(data=step.surface_speed_rad_s))
-        if step.wob_n != self.command.wob_n:
-            self._node.publish_wob(step.wob_n)
-        self.command, self.rejected = step, None
-        self.command_source = "advisor (auto_apply)"
+        if step != self.command:
+            self.apply_own_command(step, "advisor (auto_apply)")
+
+    def apply_own_command(self, command: SpeedCommand, source: str) -> None:
+        """Publish a command of the advisor's (the axes that change; echoes ignored)."""
+        if command.surface_speed_rad_s != self.command.surface_speed_rad_s:
+            self._own.append(command.surface_speed_rad_s)
+            self._speed_pub.publish(Float64(data=command.surface_speed_rad_s))
+        if command.wob_n != self.command.wob_n:
+            self._node.publish_wob(command.wob_n)
+        self.command, self.rejected = command, None
+        self.command_source = source
         self._node.changed()

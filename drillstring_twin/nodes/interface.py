@@ -40,6 +40,10 @@ RECOMMENDED_SURFACE_TORQUE_TOPIC = "advisor/recommended_surface_torque"
 RECOMMENDED_WOB_TOPIC = "advisor/recommended_wob"
 RECOMMENDED_SURFACE_SPEED_TOPIC = "advisor/recommended_surface_speed"
 """The advisor's recommended setpoint for a speed-driven twin (std_msgs/Float64, rad/s)."""
+PREDICTION_TOPIC = "advisor/prediction"
+"""The advisor's look-ahead prediction (diagnostic_msgs/DiagnosticArray, one status)."""
+ESCAPE_SERVICE = "advisor/escape"
+"""The advisor's escape maneuver (std_srvs/Trigger): carry it out, then restore the commands."""
 
 def _reliable(depth: int, durability: DurabilityPolicy = DurabilityPolicy.VOLATILE) -> QoSProfile:
     """A reliable keep-last profile of ``depth``."""

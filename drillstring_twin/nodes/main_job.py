@@ -109,7 +109,7 @@ def advisor_arguments(
     user's values of the parameters the two nodes share (model, SI scales, limits, initial
     commands), and where to write what it said. (No ``use_sim_time``: advisory only, and
     /clock at the job's real-time factor would cost it a large share of a core.)"""
-    from .advisor import ADVISOR_SPECS
+    from .advisor_config import ADVISOR_SPECS
 
     torque, wob = profile.commands_at(0.0)
     shared = {k: v for k, v in profile.simulator.items() if k in ADVISOR_SPECS}
