@@ -7,8 +7,9 @@
   :func:`~drillstring_twin.analysis.lookahead.predict` goes from the latest
   ``joint_states`` sample at the commands in force; keys ``predicted_attractor``,
   ``probability_<label>``, ``time_to_settle_s``, ``horizon_s``, ``followed_s`` (how far
-  the last undecided members were followed), ``members``, ``compute_ms``, ``state_time_s`` (the twin time of the state predicted from) and
-  ``predictions`` (how many were made). A prediction that takes longer than the period is
+  the last undecided members were followed), ``members``, ``compute_ms``,
+  ``state_time_s`` (the twin time of the state predicted from), ``predictions`` and
+  ``failures`` (counters). A prediction that takes longer than the period is
   published again until the next one is ready (``state_time_s`` tells).
 - the advisory's ``maneuver`` keys (``maneuver``, ``maneuver_kind``, ``maneuver_amount``
   in ``maneuver_amount_unit``, ``maneuver_duration_s``, ``maneuver_confirmed``): inside a
