@@ -160,11 +160,6 @@ def test_a_held_sticking_is_measured_stuck_and_predicted_stuck(controller: str) 
     assert prediction.probabilities["bit_sticking"] == 1.0
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "measured_state puts a saturated motor's demand at exactly max_torque, on the edge of "
-    "the held sticking's certificate (margin demand - max_torque = 0); the settled "
-    "anti-windup integral max_torque / Ki would be inside"
-))
 def test_a_measured_held_sticking_is_certified_at_once() -> None:
     system = speed_string(1, "soft_torque")
     stuck = held_sticking(system, HELD)
@@ -221,3 +216,15 @@ def test_a_speed_driven_string_needs_a_finite_torque_and_setpoint(
         measured_state(system, zeros, zeros, torque, setpoint)
     with pytest.raises(ParameterError):  # the angles are checked too
         measured_state(system, zeros[:-1], zeros, 100.0, 10.0)
+
+
+@pytest.mark.parametrize("torque", [-500.0, "twice the limit", "100", [100.0], True])
+def test_a_motor_torque_outside_the_motor_s_range_is_refused_not_clamped(torque: object) -> None:
+    system = speed_string(1, "soft_torque")
+    assert system.loop is not None
+    zeros = np.zeros(system.n_disks)
+    value = 2.0 * system.loop.max_torque if torque == "twice the limit" else torque
+    with pytest.raises(ParameterError, match="motor torque"):
+        measured_state(system, zeros, zeros, value, 10.0)  # type: ignore[arg-type]
+    at_limit = measured_state(system, zeros, zeros, system.loop.max_torque, 10.0)
+    assert system.motor_torque(at_limit.y) == system.loop.max_torque

@@ -24,8 +24,11 @@ is the break-away ``|tau_r| < mu_sb eps`` (eq. (8)), so a member inside stays st
 ever: the label is exact. The rotation's is the linearisation (slip matrix at the friction
 slope ``q``, Section 4.1); its constraint keeps the bit speed within
 :data:`ROTATION_SPEED_MARGIN` of its equilibrium value, which bounds the nonlinearity of
-eq. (4). Under a speed loop the motor must also stay off its limits (it follows the
-demand at the held rotation and sits at its maximum at the held sticking).
+eq. (4). Its invariance is that of the linear flow: right next to the Hopf point, where
+the ellipsoid is thin and the decay slow, trajectories of eq. (5) from its edge overshoot
+the level by a few per cent (1.3 % at 0.01 % below eps_H, n = 1) while they converge.
+Under a speed loop the motor must also stay off its limits (it follows the demand at the
+held rotation and sits at its maximum at the held sticking).
 """
 
 from __future__ import annotations
@@ -117,7 +120,10 @@ def certified_ellipsoid(
     )
     inverse = np.linalg.inv(matrix)
     level = min(margin**2 / float(g @ inverse @ g) for g, margin in constraints)
-    return Ellipsoid(indices, centre, matrix, level)
+    arrays = (np.array(indices), np.array(centre, dtype=np.float64), matrix)
+    for array in arrays:
+        array.flags.writeable = False  # shared by the cache
+    return Ellipsoid(*arrays, level)
 
 
 @dataclass(frozen=True)
@@ -279,7 +285,8 @@ def follow(
     system: DrillString, states: FloatArray, modes: IntArray, point: Commands,
     settings: PredictionSettings, attractors: frozenset[str] | None = None,
 ) -> Fates:
-    """Advance the members piece by piece and judge them (module docstring): a member is
+    """Advance (copies of) the members piece by piece and judge them (module docstring),
+    never beyond the horizon limit: a member is
     decided once certified, or once its stops span :data:`CYCLE_SPAN`; the undecided ones
     go on up to the horizon limit. ``attractors``, the labels a boundary map claims at
     ``point`` (None: unknown), rules out stick-slip where the map has no stable cycle: a
@@ -293,14 +300,16 @@ def follow(
     last_stop = np.full(members, math.nan)
     span = CYCLE_SPAN * slowest_stick_period(system)
     active = np.arange(members)
+    states, modes = states.copy(), modes.copy()
     piece = settings.horizon / settings.chunks
     elapsed = 0.0
     limit = settings.limit
     while active.size and elapsed < limit * (1.0 - 1e-12):
+        step = min(piece, limit - elapsed)
         result = advance_batch(
-            system, states[active], modes[active], point, piece, settings.max_step
+            system, states[active], modes[active], point, step, settings.max_step
         )
-        elapsed += piece
+        elapsed += step
         states[active], modes[active] = result.y, result.mode
         stopped = active[_counts(result.event_counts, EventKind.STOP) > 0]
         first_stop[stopped[np.isnan(first_stop[stopped])]] = elapsed

@@ -11,11 +11,14 @@ torque (the ``rotary_table`` effort) is reproduced: the band-passed torque at 0,
 high-pass's slow state at the top link's torque (the filters at rest), and the integral
 from ``tau_m = Kp e + Ki int e`` (:func:`.kernel.motor_torque`); with the motor at a limit
 (0 or its maximum) the demand is not observed, and the integral is the anti-windup's rest
-``tau_m / Ki``. Their transients are lost; a prediction from the estimate is exact only
+``tau_m / Ki``. Without integral action (``Ki = 0``) the torque follows from the state and
+is not used. Their transients are lost; a prediction from the estimate is exact only
 once the loop has settled.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -56,14 +59,17 @@ def measured_state(
         return HybridState(system.make_state(theta[:-1] - theta[1:], w, theta[-1]), mode)
     if motor_torque is None or setpoint is None:
         raise ParameterError("a speed-driven string needs its motor torque and setpoint")
-    if not (np.isfinite(motor_torque) and np.isfinite(setpoint)) or setpoint < 0.0:
-        raise ParameterError(
-            f"motor torque {motor_torque!r} and setpoint {setpoint!r} must be finite, the "
-            "setpoint >= 0"
-        )
-    y = system.make_state(theta[:-1] - theta[1:], w, theta[-1], setpoint=setpoint)
     loop, layout = system.kernel_loop, system.layout
     assert loop is not None
+    for name, value, high in (("motor torque", motor_torque, loop.max_torque),
+                              ("setpoint", setpoint, math.inf)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParameterError(f"the {name} must be a number, got {value!r}")
+        if not (math.isfinite(value) and 0.0 <= value <= high):
+            raise ParameterError(
+                f"the {name} {value!r} is outside [0, {high:g}] (or not finite)"
+            )
+    y = system.make_state(theta[:-1] - theta[1:], w, theta[-1], setpoint=setpoint)
     y[layout.loop + 1] = kernel.top_link_torque(y, system.kernel)
     if loop.ki > 0.0:
         error, _, _ = kernel.motor_torque(y, system.kernel, loop)
