@@ -6,8 +6,9 @@ Cases: n = 1 from the sticking equilibrium of the Fig. 4 sweep (ups 129.42, eps 
 tristable); n = 10 and 20 from stick-slip at P1 of Fig. 8 (ups 168, eps 235), reached from
 the slice start (w0 = 2, s = 0.3) after five T_slow. Limits: torque up to twice the
 command, WOB down to 0, pulses up to 2 T_slow. Printed per case: the maneuver, its cost,
-whether the stepper confirmed it, the median wall time of plan and prediction over
-``--repeats`` runs (after one warm-up) and their ratio; the machine's load beside them.
+whether the stepper confirmed it, the median wall time of plan (on one thread, the
+default ``serial``) and of prediction (numba's threads) over ``--repeats`` runs (after one
+warm-up) and their ratio; the machine's load beside them.
 
     .venv/bin/python bench/bench_escape.py [--pipes 1 10 20] [--repeats 3] [--json -]
 """

@@ -44,6 +44,8 @@ calls a final window constant rotation.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from typing import Literal
 
@@ -121,7 +123,10 @@ class EscapeSettings:
     the margin), the largest relative size, the longest duration and the span of the
     phases (in ``T_slow``), phases, refined sizes, cells per wave, the judge (None: horizon
     ``T_slow`` in 8 pieces, up to 6 ``T_slow``), the confirmation run after the pulse (in
-    ``T_slow``) and the families searched (None: every family of the string's drive)."""
+    ``T_slow``), the families searched (None: every family of the string's drive) and
+    whether the batches run on the calling thread alone (``serial``: the many small
+    batches gain little from a second core, lose much when it is busy, e.g. with the
+    twin)."""
 
     sizes: int = 8
     durations: int = 9
@@ -135,6 +140,7 @@ class EscapeSettings:
     judge: PredictionSettings | None = None
     confirm_periods: float = 10.0
     families: tuple[ManeuverKind, ...] | None = None
+    serial: bool = True
 
     def __post_init__(self) -> None:
         for name, least in (("sizes", 2), ("durations", 2), ("phases", 1), ("wave", 1)):
@@ -500,6 +506,25 @@ def confirm(system: DrillString, state: HybridState, point: Commands, maneuver: 
         window.bit_speed, interval).regime == Regime.CONSTANT_ROTATION
 
 
+@contextmanager
+def _kernel_threads(serial: bool) -> Iterator[None]:
+    """Numba's parallel kernels on this thread only while ``serial`` (numba's thread count
+    is thread-local; without numba nothing is parallel)."""
+    try:
+        import numba
+    except ImportError:
+        serial = False
+    if not serial:
+        yield
+        return
+    previous = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(previous)
+
+
 def _search(system: DrillString, state: HybridState, point: Commands, limits: ManeuverLimits,
             settings: EscapeSettings | None, attractors: frozenset[str] | None) -> _Search:
     """Validate the inputs (ParameterError) and set the search up."""
@@ -530,7 +555,9 @@ def search_escape(system: DrillString, state: HybridState, point: Commands,
                   ) -> list[Candidate]:
     """The grid of the search (module docstring), judged: every cell when ``exhaustive``,
     else in waves of cost up to the first accepted cell; cheapest first."""
-    return _grid_search(_search(system, state, point, limits, settings, attractors), exhaustive)
+    search = _search(system, state, point, limits, settings, attractors)
+    with _kernel_threads(search.settings.serial):
+        return _grid_search(search, exhaustive)
 
 
 def plan_escape(system: DrillString, state: HybridState, point: Commands,
@@ -543,10 +570,11 @@ def plan_escape(system: DrillString, state: HybridState, point: Commands,
     sticking; from a state already bound for rotation the cheapest cell wins all the same.
     """
     search = _search(system, state, point, limits, settings, attractors)
-    accepted = [c for c in _grid_search(search, exhaustive=False) if c.accepted]
-    if not accepted:
-        return None
-    best = min(accepted + _refine(search, accepted), key=lambda c: c.cost)
+    with _kernel_threads(search.settings.serial):
+        accepted = [c for c in _grid_search(search, exhaustive=False) if c.accepted]
+        if not accepted:
+            return None
+        best = min(accepted + _refine(search, accepted), key=lambda c: c.cost)
     maneuver = _maneuver(best.kind, best.size, best.duration, point)
     confirmed = confirm(system, state, point, maneuver, search.settings.confirm_periods)
     return _maneuver(best.kind, best.size, best.duration, point, confirmed)
