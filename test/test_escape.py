@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
+import numba
 import numpy as np
 import pytest
 
@@ -169,7 +170,9 @@ def test_tight_bounds_give_none(fig4: tuple[DrillString, HybridState]) -> None:
     system, state = fig4
     tight = ManeuverLimits(max_ups=1.01 * FIG4.ups, min_eps=0.99 * FIG4.eps, max_setpoint=0.0,
                            max_duration=0.5)
+    threads = numba.get_num_threads()
     assert plan_escape(system, state, FIG4, tight) is None
+    assert numba.get_num_threads() == threads  # the serial search gave its threads back
     # no room at all for a family: nothing searched
     none = replace(tight, max_ups=FIG4.ups, min_eps=FIG4.eps)
     assert search_escape(system, state, FIG4, none) == []
