@@ -126,7 +126,9 @@ class EscapeSettings:
     ``T_slow``), the families searched (None: every family of the string's drive) and
     whether the batches run on the calling thread alone (``serial``: the many small
     batches gain little from a second core, lose much when it is busy, e.g. with the
-    twin)."""
+    twin). The defaults suit the paper's torque-driven strings; under a speed loop whose
+    ``T_slow`` is far below its stick-slip period (land_3000m, stiff PI: 1.8 s against
+    5.3 s) the grid, the phases' span and the judge must be longer (see the tests)."""
 
     sizes: int = 8
     durations: int = 9
