@@ -439,7 +439,8 @@ def _grid_search(search: _Search, exhaustive: bool) -> list[Candidate]:
         judge(wave)
         if not exhaustive and any(search.grid_accepted(*cell) for cell in wave):
             least = min(cost(c) for c in wave if search.grid_accepted(*c))
-            reach = search.settings.ratio ** (1.0 - 1.0 / (search.settings.refinements + 1))
+            steps = search.settings.refinements
+            reach = search.settings.ratio ** (steps / (steps + 1))
             judge([(kind, i, j) for kind, i, j in cells[position:]
                    if cost((kind, i, j)) < reach * least and i > 0 and j > 0
                    and search.success[(kind, search.size(kind, i - 1), j)]
@@ -455,7 +456,8 @@ def _grid_search(search: _Search, exhaustive: bool) -> list[Candidate]:
 
 def _refine(search: _Search, best: list[Candidate]) -> list[Candidate]:
     """Refine the size of each family's cheapest accepted cell that could beat the overall
-    cheapest: ``refinements`` sizes spaced geometrically between it and the next smaller
+    cheapest (refinement divides a cost by ``ratio^(refinements / (refinements + 1))`` at
+    most): ``refinements`` sizes spaced geometrically between it and the next smaller
     grid size, judged together (with their cheaper neighbours) in one round. The accepted
     ones."""
     ratio = search.settings.ratio
@@ -465,7 +467,7 @@ def _refine(search: _Search, best: list[Candidate]) -> list[Candidate]:
     for kind in search.sizes:
         found = [c for c in best if c.kind == kind]
         top = min(found, key=lambda c: c.cost) if found else None
-        if top is not None and top.cost < ratio * least:
+        if top is not None and top.cost < ratio ** (steps / (steps + 1)) * least:
             index = int(np.flatnonzero(search.durations == top.duration)[0])
             tests.extend((kind, top.size / ratio ** (k / (steps + 1)), index)
                          for k in range(1, steps + 1))
