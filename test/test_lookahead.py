@@ -420,7 +420,8 @@ def test_without_a_stable_cycle_no_member_is_called_stick_slip() -> None:
     assert ruled_out.probabilities[STICK_SLIP] == 0.0
     assert ruled_out.predicted_attractor == UNRESOLVED  # still stopping: in transit
     assert math.isnan(ruled_out.time_to_settle)
-    assert ruled_out.horizon == pytest.approx(limit)
+    assert ruled_out.horizon == pytest.approx(limit / 2)  # asked for
+    assert ruled_out.followed == pytest.approx(limit)  # the undecided went on to the limit
 
 
 def test_a_horizon_limit_equal_to_the_horizon_stops_there() -> None:
@@ -429,6 +430,7 @@ def test_a_horizon_limit_equal_to_the_horizon_stops_there() -> None:
     settings = PredictionSettings(horizon=5.0, members=4)
     prediction = predict(system, start, P1, settings)
     assert prediction.horizon == pytest.approx(5.0)
+    assert prediction.followed == pytest.approx(5.0)
     assert prediction.predicted_attractor == UNRESOLVED  # < T_slow: not yet decided
 
 

@@ -285,8 +285,9 @@ def follow(
     system: DrillString, states: FloatArray, modes: IntArray, point: Commands,
     settings: PredictionSettings, attractors: frozenset[str] | None = None,
 ) -> Fates:
-    """Advance (copies of) the members piece by piece and judge them (module docstring),
-    never beyond the horizon limit: a member is
+    """Advance the members piece by piece, in place (``states`` and ``modes`` end where each
+    member was last followed to), and judge them (module docstring), never beyond the
+    horizon limit: a member is
     decided once certified, or once its stops span :data:`CYCLE_SPAN`; the undecided ones
     go on up to the horizon limit. ``attractors``, the labels a boundary map claims at
     ``point`` (None: unknown), rules out stick-slip where the map has no stable cycle: a
@@ -300,7 +301,6 @@ def follow(
     last_stop = np.full(members, math.nan)
     span = CYCLE_SPAN * slowest_stick_period(system)
     active = np.arange(members)
-    states, modes = states.copy(), modes.copy()
     piece = settings.horizon / settings.chunks
     elapsed = 0.0
     limit = settings.limit
