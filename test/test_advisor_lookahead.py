@@ -28,7 +28,7 @@ P1_WOB_N = SCALE.wob_to_si(235.0)
 ABOVE_P1_WOB_N = SCALE.wob_to_si(245.0)  # from rest: stick-slip, which P1 keeps
 FIG4_TORQUE_NM = SCALE.torque_to_si(129.42)  # Fig. 4 (n = 1): tristable at eps = 170
 FIG4_WOB_N = SCALE.wob_to_si(170.0)
-PUBLISH_RATE_HZ = 10.0
+PUBLISH_RATE_HZ = 5.0
 
 
 class Harness(AdvisorHarness):
@@ -53,7 +53,8 @@ class Harness(AdvisorHarness):
     def twin(self, **parameters: Any) -> SimulatorNode:
         """The torque-driven simulator, stepped by :meth:`simulate`."""
         values = {
-            "publish_rate_hz": PUBLISH_RATE_HZ, "real_time_factor": 0.0, "publish_clock": True,
+            "publish_rate_hz": PUBLISH_RATE_HZ, "regime_update_hz": PUBLISH_RATE_HZ,
+            "real_time_factor": 0.0, "publish_clock": True,
         } | parameters
         self.sim = SimulatorNode(
             context=self.context,
@@ -96,7 +97,7 @@ def ros(ros_domain_id: int) -> Iterator[Harness]:
 def _advisor(ros: Harness, **parameters: Any) -> AdvisorNode:
     """The advisor on the twin's clock, once it knows the region; the twin is stepped 1 s
     (so that the advisor sees joint_states)."""
-    node = ros.advisor(use_sim_time=True, **parameters)
+    node = ros.advisor(use_sim_time=True, lookahead=True, **parameters)
     ros.simulate(1.0)
     ros.spin_until(lambda: node.advice is not None and node.advice.region != "unknown",
                    timeout=30.0)
@@ -149,7 +150,7 @@ def test_the_prediction_of_a_speed_driven_twin(ros: Harness) -> None:
     speed = 50.0 * 2.0 * math.pi / 60.0
     ros.twin(drive_mode="speed", rig="land_3000m", initial_state="rest",
              initial_surface_speed_rad_s=speed, initial_wob_n=50e3)
-    advisor = ros.advisor(use_sim_time=True, initial_surface_speed_rad_s=speed,
+    advisor = ros.advisor(use_sim_time=True, lookahead=True, initial_surface_speed_rad_s=speed,
                           initial_wob_n=50e3, prediction_members=16)
     ros.simulate(5.0)
     ros.spin_until(lambda: advisor.advice is not None and advisor.advice.region != "unknown",

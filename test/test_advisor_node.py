@@ -93,6 +93,9 @@ class Harness(RosHarness):
         return node
 
     def advisor(self, **parameters: Any) -> AdvisorNode:
+        """An advisor node; its look-ahead (test_advisor_lookahead) is off unless asked for,
+        so that its worker thread does not compete with the twin stepped here."""
+        parameters.setdefault("lookahead", False)
         overrides = [Parameter(k, value=v) for k, v in parameters.items()]
         node = AdvisorNode(context=self.context, parameter_overrides=overrides)
         self.add(node)

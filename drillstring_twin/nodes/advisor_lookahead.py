@@ -65,7 +65,7 @@ if TYPE_CHECKING:
     from .advisor import AdvisorNode
 
 NOT_WANTED = ("offered only inside a multistable region with constant rotation, when the twin "
-              "is in (or heading for) stick-slip or sticking")
+              "is in (or heading for) stick-slip or sticking, with auto_apply off")
 ESCAPE_TICK_S = 0.05
 """Period (node clock) at which a running escape is checked."""
 
@@ -274,10 +274,13 @@ class LookAhead:
 
     def _plan_wanted(self, attractors: frozenset[str] | None, observed: str) -> bool:
         """Inside a multistable region with rotation, when the twin is (or is predicted to
-        be) in stick-slip or sticking, and no escape is under way."""
+        be) in stick-slip or sticking, no escape is under way and ``auto_apply`` is off (it
+        makes the permanent change; every step of it would ask for a new plan)."""
         if attractors is None or ROTATION not in attractors or len(attractors) < 2:
             return False
         if self._run is not None and self._run.state in ("executing", "watching"):
+            return False
+        if self._node.config.auto_apply:
             return False
         predicted = self._worker.results().prediction
         heading = predicted.predicted_attractor if predicted is not None else ""

@@ -4,7 +4,8 @@ The node hands the worker a :class:`Job` (the live state, the commands in force,
 map claims there, and whether an escape plan is wanted) whenever it has a newer one; the
 worker keeps only the latest job, so it never falls behind the twin. For each job it runs
 :func:`~drillstring_twin.analysis.lookahead.predict` and, when a plan is wanted and none
-exists for these commands, :func:`~drillstring_twin.analysis.escape.plan_escape`. The
+exists for these commands, :func:`~drillstring_twin.analysis.escape.plan_escape` (a
+maneuver the stepper did not confirm is not kept: none is offered then). The
 numba kernels release the GIL, so the executor goes on publishing meanwhile. Results are
 read with :meth:`LookAheadWorker.results`. Nothing here imports ROS.
 """
@@ -137,6 +138,10 @@ class LookAheadWorker:
             reason = "" if maneuver is not None else (
                 "no maneuver within the command limits reaches constant rotation"
             )
+            if maneuver is not None and not maneuver.confirmed:  # offered only if confirmed
+                maneuver, reason = None, (
+                    "the cheapest maneuver found did not pass its check with the stepper"
+                )
         except (ParameterError, ValueError) as error:
             maneuver, reason = None, f"planning failed: {error}"
         with self._lock:
