@@ -151,7 +151,7 @@ def test_the_prediction_of_a_speed_driven_twin(ros: Harness) -> None:
     ros.twin(drive_mode="speed", rig="land_3000m", initial_state="rest",
              initial_surface_speed_rad_s=speed, initial_wob_n=50e3)
     advisor = ros.advisor(use_sim_time=True, lookahead=True, initial_surface_speed_rad_s=speed,
-                          initial_wob_n=50e3, prediction_members=16)
+                          initial_wob_n=50e3, prediction_members=16, escape_planning=False)
     ros.simulate(5.0)
     ros.spin_until(lambda: advisor.advice is not None and advisor.advice.region != "unknown",
                    timeout=30.0)
@@ -161,6 +161,7 @@ def test_the_prediction_of_a_speed_driven_twin(ros: Harness) -> None:
     assert prediction["predicted_attractor"] == "stick_slip", prediction
     assert prediction["members"] == "16"
     assert "stick_slip" not in ros.regimes  # not yet observed
+    assert ros.advisories[-1]["maneuver"].endswith("escape_planning on")  # asked not to plan
     ros.simulate(60.0)
     assert ros.regimes[-1] == "stick_slip"
 

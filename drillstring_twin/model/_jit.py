@@ -31,6 +31,11 @@ try:
         return cast(F, numba.njit(cache=True, nogil=True, parallel=True)(function))
 
     prange: Callable[..., range] = numba.prange
+
+    def set_kernel_threads(count: int) -> None:
+        """Run the parallel kernels launched from the calling thread on ``count`` threads
+        (numba's thread count is per launching thread)."""
+        numba.set_num_threads(count)
 except ImportError:
     JIT_ENABLED = False
 
@@ -40,3 +45,6 @@ except ImportError:
 
     jit_parallel = jit
     prange = range
+
+    def set_kernel_threads(count: int) -> None:
+        """No numba: every kernel runs on the calling thread already."""

@@ -30,7 +30,8 @@ computations run in :class:`~.lookahead_worker.LookAheadWorker`'s thread.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+import time
+from collections.abc import Hashable, Mapping
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import TYPE_CHECKING, Any
@@ -65,7 +66,12 @@ if TYPE_CHECKING:
     from .advisor import AdvisorNode
 
 NOT_WANTED = ("offered only inside a multistable region with constant rotation, when the twin "
-              "is in (or heading for) stick-slip or sticking, with auto_apply off")
+              "is in (or heading for) stick-slip or sticking, with auto_apply off and "
+              "escape_planning on")
+STEADY_COMMANDS_S = 1.0
+"""Wall seconds the commands must stay unchanged before an escape is planned: a maneuver
+is for a fixed operating point, and a command stream (a ramp, auto_apply) must not keep
+the worker planning instead of predicting."""
 ESCAPE_TICK_S = 0.05
 """Period (node clock) at which a running escape is checked."""
 
@@ -91,6 +97,9 @@ LOOKAHEAD_SPECS: dict[str, ParameterSpec] = {
         ParameterSpec("prediction_rate_hz", 5.0, "Hz of wall time",
                       "how often advisor/prediction is published", 0.1, 100.0,
                       apply=Apply.START_UP),
+        ParameterSpec("escape_planning", True, "-",
+                      "plan escape maneuvers (off: the prediction only)",
+                      apply=Apply.NEXT_ADVISORY),
         ParameterSpec("escape_max_duration_s", 60.0, "s of simulated time",
                       "longest pulse an escape maneuver may use", 0.1, 3600.0,
                       apply=Apply.NEXT_ADVISORY),
@@ -116,6 +125,7 @@ class LookAheadConfig:
     noise_angle_rad: float
     noise_speed_rad_s: float
     rate_hz: float
+    planning: bool
     max_duration_s: float
     confirm_s: float
     watch_s: float
@@ -185,6 +195,8 @@ class LookAhead:
         self._why_not = "no joint_states sample yet"
         self._run: EscapeRun | None = None
         self._last_run: EscapeRun | None = None
+        self._key: Hashable = None  # the commands (and string) of the latest job
+        self._key_since = time.monotonic()
         self._publisher = node.create_publisher(DiagnosticArray, PREDICTION_TOPIC, DIAGNOSTICS_QOS)
         node.create_service(Trigger, ESCAPE_SERVICE, self._on_escape)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -265,22 +277,28 @@ class LookAhead:
         known = advice.region != "unknown" and bool(advice.attractors)
         attractors = frozenset(advice.attractors) if known else None
         stamp = joints.header.stamp
+        key = (system.params, system.loop, point)
+        now = time.monotonic()
+        if key != self._key:
+            self._key, self._key_since = key, now
+        steady = now - self._key_since >= STEADY_COMMANDS_S
         return Job(
             system, state, point, attractors,
             node.config.lookahead.prediction_settings(scale), limits,
-            self._plan_wanted(attractors, node.observed_regime),
-            (system.params, system.loop, point), stamp.sec + 1e-9 * stamp.nanosec,
+            steady and self._plan_wanted(attractors, node.observed_regime),
+            key, stamp.sec + 1e-9 * stamp.nanosec,
         )
 
     def _plan_wanted(self, attractors: frozenset[str] | None, observed: str) -> bool:
         """Inside a multistable region with rotation, when the twin is (or is predicted to
         be) in stick-slip or sticking, no escape is under way and ``auto_apply`` is off (it
-        makes the permanent change; every step of it would ask for a new plan)."""
+        makes the permanent change; every step of it would ask for a new plan) and
+        ``escape_planning`` on."""
         if attractors is None or ROTATION not in attractors or len(attractors) < 2:
             return False
         if self._run is not None and self._run.state in ("executing", "watching"):
             return False
-        if self._node.config.auto_apply:
+        if self._node.config.auto_apply or not self._node.config.lookahead.planning:
             return False
         predicted = self._worker.results().prediction
         heading = predicted.predicted_attractor if predicted is not None else ""
@@ -345,6 +363,8 @@ class LookAhead:
         }
         if job is None or not job.plan:
             values["maneuver"] = f"none: {NOT_WANTED if job is not None else self._why_not}"
+            if job is not None and self._plan_wanted(job.attractors, self._node.observed_regime):
+                values["maneuver"] = "none yet: waiting for the commands to hold still"
         elif results.planning:
             values["maneuver"] = "planning"
         elif plan is not None and plan.key == job.key:
@@ -381,6 +401,8 @@ class LookAhead:
         if job is None:
             return False, f"no escape: {self._why_not}"
         if not job.plan:
+            if self._plan_wanted(job.attractors, node.observed_regime):
+                return False, "no maneuver ready yet (the commands just changed); call again"
             return False, f"no escape needed or possible: {NOT_WANTED}"
         plan = results.plan
         if results.planning or plan is None or plan.key != job.key:

@@ -6,7 +6,10 @@ worker keeps only the latest job, so it never falls behind the twin. For each jo
 :func:`~drillstring_twin.analysis.lookahead.predict` and, when a plan is wanted and none
 exists for these commands, :func:`~drillstring_twin.analysis.escape.plan_escape` (a
 maneuver the stepper did not confirm is not kept: none is offered then). The
-numba kernels release the GIL, so the executor goes on publishing meanwhile. Results are
+numba kernels release the GIL, so the executor goes on publishing meanwhile, and they run
+on one thread here, leaving the other core to the twin and the executor (on the 2-core
+reference machine the parallel batches made the advisory's p99 latency 13x and the
+simulator's pacing lateness 5x what they are without the look-ahead). Results are
 read with :meth:`LookAheadWorker.results`. Nothing here imports ROS.
 """
 
@@ -20,6 +23,7 @@ from dataclasses import dataclass
 from drillstring_twin.analysis.escape import Maneuver, ManeuverLimits, plan_escape
 from drillstring_twin.analysis.lookahead import Prediction, PredictionSettings, predict
 from drillstring_twin.model import Commands, DrillString, HybridState, ParameterError
+from drillstring_twin.model._jit import set_kernel_threads
 
 
 @dataclass(frozen=True)
@@ -107,6 +111,7 @@ class LookAheadWorker:
         self._thread.join(timeout_s)
 
     def _run(self) -> None:
+        set_kernel_threads(1)  # one core for the look-ahead, the other for twin and executor
         while True:
             with self._lock:
                 while self._job is None and not self._stopping:
