@@ -6,6 +6,7 @@ of maps made for another twin, naming the field."""
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -16,6 +17,7 @@ import pytest
 from drillstring_twin.analysis import advice as advice_module
 from drillstring_twin.analysis import speed_advice as sa
 from drillstring_twin.analysis.advice import BoundaryLibrary, Command, Level
+from drillstring_twin.analysis.advice_history import ChangeHistory, format_history
 from drillstring_twin.analysis.boundary_model import Provenance
 from drillstring_twin.analysis.speed_boundary_file import write_speed_boundaries
 from drillstring_twin.analysis.speed_boundary_model import SpeedBoundaries, SpeedWindowSamples
@@ -358,6 +360,15 @@ def test_advise_says_what_is_missing(tmp_path: Path) -> None:
     assert (history.level, history.region, history.command.wob_n) == (
         advice.level, advice.region, 50e3
     )
+    changes = ChangeHistory(10)  # the exit summary names the setpoint, not a torque
+    assert changes.observe(history, 12.5, advice.command.surface_speed_rad_s)
+    text = format_history(changes, "advisor")
+    assert f"speed {advice.command.surface_speed_rad_s * 60 / (2 * math.pi):7.1f} rpm" in text
+    assert "nan" not in text
+    (entry,) = changes.record()["changes"]  # type: ignore[misc]
+    assert entry["surface_torque_nm"] is None
+    assert entry["surface_speed_rad_s"] == advice.command.surface_speed_rad_s
+    json.dumps(changes.record(), allow_nan=False)  # valid JSON (NaN is not)
 
 
 def test_the_torque_library_skips_the_speed_maps_of_a_directory(tmp_path: Path) -> None:

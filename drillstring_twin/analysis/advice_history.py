@@ -15,7 +15,9 @@ from .advice import Advice, Level
 
 @dataclass(frozen=True)
 class AdvisoryChange:
-    """A change of the advisory's level or region, at the twin's time (NaN: not known)."""
+    """A change of the advisory's level or region, at the twin's time (NaN: not known);
+    a speed-driven twin's has its setpoint and no surface torque (NaN), a torque-driven
+    one's the reverse."""
 
     time_s: float
     level: str
@@ -24,6 +26,7 @@ class AdvisoryChange:
     surface_torque_nm: float
     wob_n: float
     message: str
+    surface_speed_rad_s: float = math.nan
 
 
 class ChangeHistory:
@@ -52,8 +55,11 @@ class ChangeHistory:
         """The changes kept, oldest first (the gap, if any, after the first half)."""
         return [*self._head, *self._tail]
 
-    def observe(self, advice: Advice, time_s: float) -> bool:
-        """Record ``advice`` if its level or region differs from the last; whether it did."""
+    def observe(
+        self, advice: Advice, time_s: float, surface_speed_rad_s: float = math.nan
+    ) -> bool:
+        """Record ``advice`` (with the setpoint of a speed-driven twin) if its level or
+        region differs from the last; whether it did."""
         key = (advice.level, advice.region)
         if key == self._last:
             return False
@@ -61,6 +67,7 @@ class ChangeHistory:
         change = AdvisoryChange(
             time_s, advice.level.name, advice.region, advice.observed_regime,
             advice.command.surface_torque_nm, advice.command.wob_n, advice.message,
+            surface_speed_rad_s,
         )
         self.total += 1
         if len(self._head) < self.head_size:
@@ -70,12 +77,13 @@ class ChangeHistory:
         return True
 
     def record(self) -> dict[str, object]:
-        """The history as JSON data (a time not known is null)."""
+        """The history as JSON data (a time, torque or setpoint not known is null)."""
         changes = []
         for change in self.changes:
             entry: dict[str, object] = asdict(change)
-            if math.isnan(change.time_s):
-                entry["time_s"] = None
+            for key in ("time_s", "surface_torque_nm", "surface_speed_rad_s"):
+                if math.isnan(getattr(change, key)):
+                    entry[key] = None
             changes.append(entry)
         return {"changes": changes, "changes_total": self.total,
                 "changes_dropped": self.dropped}
@@ -90,10 +98,12 @@ def format_history(history: ChangeHistory, who: str) -> str:
         if history.dropped and k == history.head_size:
             lines.append(f"  ... {history.dropped} changes dropped (bounded memory) ...")
         when = f"{change.time_s:8.1f} s" if math.isfinite(change.time_s) else f"{'-':>8} s"
+        drive = f"torque {change.surface_torque_nm:7.1f} N m"
+        if math.isnan(change.surface_torque_nm) and not math.isnan(change.surface_speed_rad_s):
+            drive = f"speed {change.surface_speed_rad_s * 60.0 / (2.0 * math.pi):7.1f} rpm"
         lines.append(
             f"  {when}  {change.level:<5s} {change.region:<28s} "
-            f"torque {change.surface_torque_nm:7.1f} N m, WOB {change.wob_n / 1e3:6.2f} kN: "
-            f"{change.message}"
+            f"{drive}, WOB {change.wob_n / 1e3:6.2f} kN: {change.message}"
         )
     if changes:
         last = changes[-1]

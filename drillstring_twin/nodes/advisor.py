@@ -435,8 +435,11 @@ class AdvisorNode(Node):
                 self._library, self._twin_model, self.pipes, config.scale, config.settings,
                 self._command, self._observed, self._rejected,
             )
-        recorded = history_view(advice) if isinstance(advice, SpeedAdvice) else advice
-        if self.history.observe(recorded, self._twin_time_s):
+        if isinstance(advice, SpeedAdvice):
+            recorded, speed_rad_s = history_view(advice), advice.command.surface_speed_rad_s
+        else:
+            recorded, speed_rad_s = advice, math.nan
+        if self.history.observe(recorded, self._twin_time_s, speed_rad_s):
             text = f"advisory {advice.level.name}: {advice.message}"
             if advice.level <= Level.WARN:
                 self._logger.info(text)
