@@ -12,14 +12,15 @@ from typing import Any
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
-from test_advisor_node import Harness as AdvisorHarness
+from test_advisor_speed import Harness as SpeedHarness
 
 from drillstring_twin.analysis.advice import Command
 from drillstring_twin.model import SIScale
 from drillstring_twin.nodes.advisor import AdvisorNode
-from drillstring_twin.nodes.interface import DIAGNOSTICS_QOS
+from drillstring_twin.nodes.interface import DIAGNOSTICS_QOS, STATE_QOS
 from drillstring_twin.nodes.simulator import SimulatorNode
 
 SCALE = SIScale()
@@ -31,18 +32,29 @@ FIG4_WOB_N = SCALE.wob_to_si(170.0)
 PUBLISH_RATE_HZ = 5.0
 
 
-class Harness(AdvisorHarness):
-    """The advisor tests' harness, plus the prediction topic, the escape service and a
-    lock-stepped torque-driven simulator."""
+class Harness(SpeedHarness):
+    """The speed advisor tests' harness (lock-stepped twin), plus the prediction topic, the
+    escape service and a twin of any drive at :data:`PUBLISH_RATE_HZ`."""
 
     def __init__(self, domain_id: int) -> None:
         super().__init__(domain_id)
+        self.publish_rate_hz = PUBLISH_RATE_HZ
         self.predictions: list[dict[str, Any]] = []
         self.probe.create_subscription(
             DiagnosticArray, "advisor/prediction", self._on_prediction, DIAGNOSTICS_QOS
         )
         self.escape = self.probe.create_client(Trigger, "advisor/escape")
-        self.sim: SimulatorNode | None = None
+        self.twin_time_s = math.nan  # the stamp of the twin's latest joint_states
+        self.probe.create_subscription(JointState, "joint_states", self._on_joints, STATE_QOS)
+
+    def _on_joints(self, message: JointState) -> None:
+        self.twin_time_s = message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
+
+    def made_from_standing_twin(self) -> dict[str, Any] | None:
+        """The first prediction made from the state the twin stands in (it is stepped by
+        :meth:`simulate` only: predictions made meanwhile have earlier states), or None."""
+        return next((p for p in self.predictions if "state_time_s" in p
+                     and float(p["state_time_s"]) == pytest.approx(self.twin_time_s)), None)
 
     def _on_prediction(self, message: DiagnosticArray) -> None:
         status = message.status[0]
@@ -63,16 +75,6 @@ class Harness(AdvisorHarness):
         self.add(self.sim)
         return self.sim
 
-    def simulate(self, seconds: float, chunk: int = 5) -> None:
-        """Step the twin ``seconds`` of simulated time, ``chunk`` steps at a time, letting
-        every node handle what is ready after each chunk."""
-        assert self.sim is not None
-        for _ in range(round(seconds * PUBLISH_RATE_HZ / chunk)):
-            for _ in range(chunk):
-                assert self.sim.step_once()
-            for _ in range(10):
-                self.executor.spin_once(timeout_sec=0.0)
-
     def call_escape(self) -> Trigger.Response:
         """Call advisor/escape and wait for the response (the twin stands still)."""
         assert self.escape.wait_for_service(timeout_sec=10.0)
@@ -89,9 +91,7 @@ def ros(ros_domain_id: int) -> Iterator[Harness]:
     try:
         yield harness
     finally:
-        for node in harness.nodes:
-            node.destroy_node()
-        harness.shutdown()
+        harness.close()
 
 
 def _advisor(ros: Harness, **parameters: Any) -> AdvisorNode:
@@ -111,11 +111,10 @@ def test_the_prediction_names_where_the_twin_goes(ros: Harness) -> None:
     ros.twin(n_pipes=1, initial_state="rest", initial_surface_torque_nm=FIG4_TORQUE_NM,
              initial_wob_n=FIG4_WOB_N)
     _advisor(ros, initial_surface_torque_nm=FIG4_TORQUE_NM, initial_wob_n=FIG4_WOB_N)
-    ros.spin_until(lambda: any(p["predicted_attractor"] != "unknown" for p in ros.predictions),
-                   timeout=30.0)
-    prediction = next(p for p in ros.predictions if p["predicted_attractor"] != "unknown")
-    assert prediction["predicted_attractor"] == "stick_slip"
-    assert float(prediction["state_time_s"]) == pytest.approx(1.0)
+    ros.spin_until(lambda: ros.made_from_standing_twin() is not None, timeout=30.0)
+    prediction = ros.made_from_standing_twin()
+    assert prediction is not None and prediction["predicted_attractor"] == "stick_slip"
+    assert float(prediction["state_time_s"]) <= 1.0  # within the first simulated second
     probabilities = [float(prediction[f"probability_{label}"]) for label in
                      ("constant_rotation", "stick_slip", "bit_sticking", "unresolved")]
     assert sum(probabilities) == pytest.approx(1.0)
@@ -155,9 +154,9 @@ def test_the_prediction_of_a_speed_driven_twin(ros: Harness) -> None:
     ros.simulate(5.0)
     ros.spin_until(lambda: advisor.advice is not None and advisor.advice.region != "unknown",
                    timeout=30.0)
-    ros.spin_until(lambda: bool(ros.predictions)
-                   and float(ros.predictions[-1].get("state_time_s", "0")) > 4.0, timeout=30.0)
-    prediction = ros.predictions[-1]
+    ros.spin_until(lambda: ros.made_from_standing_twin() is not None, timeout=30.0)
+    prediction = ros.made_from_standing_twin()
+    assert prediction is not None
     assert prediction["predicted_attractor"] == "stick_slip", prediction
     assert prediction["members"] == "16"
     assert "stick_slip" not in ros.regimes  # not yet observed
@@ -173,7 +172,7 @@ def test_escape_from_stick_slip_at_p1(ros: Harness) -> None:
     ros.twin(n_pipes=10, initial_state="rest", initial_surface_torque_nm=P1_TORQUE_NM,
              initial_wob_n=ABOVE_P1_WOB_N, regime_window_s=240.0)
     advisor = _advisor(ros, initial_surface_torque_nm=P1_TORQUE_NM,
-                       initial_wob_n=ABOVE_P1_WOB_N)
+                       initial_wob_n=ABOVE_P1_WOB_N, escape_planning=False)
     for _ in range(60):
         ros.simulate(10.0)
         if ros.regimes and ros.regimes[-1] == "stick_slip":
@@ -190,7 +189,8 @@ def test_escape_from_sticking_on_the_fig4_sweep(ros: Harness) -> None:
     """Fig. 4 sweep (n = 1, eps = 170, tristable) from the sticking equilibrium."""
     ros.twin(n_pipes=1, initial_state="sticking", initial_surface_torque_nm=FIG4_TORQUE_NM,
              initial_wob_n=FIG4_WOB_N)
-    advisor = _advisor(ros, initial_surface_torque_nm=FIG4_TORQUE_NM, initial_wob_n=FIG4_WOB_N)
+    advisor = _advisor(ros, initial_surface_torque_nm=FIG4_TORQUE_NM, initial_wob_n=FIG4_WOB_N,
+                       escape_planning=False)
     ros.simulate(30.0)
     assert ros.regimes[-1] == "bit_sticking"
     _escape_and_check(ros, advisor, FIG4_TORQUE_NM, FIG4_WOB_N, watch_s=300.0)
@@ -199,6 +199,9 @@ def test_escape_from_sticking_on_the_fig4_sweep(ros: Harness) -> None:
 def _escape_and_check(
     ros: Harness, advisor: AdvisorNode, torque_nm: float, wob_n: float, watch_s: float
 ) -> None:
+    """Plan (only now: the twin stands still, so the plan's state does not depend on how
+    fast this machine steps it), escape, and check the outcome and the commands."""
+    assert advisor.set_parameters([Parameter("escape_planning", value=True)])[0].successful
     offered = ros.advisory_after(lambda: None, lambda a: a.get("maneuver_confirmed") == "true")
     assert offered["maneuver_kind"] in ("torque_pulse", "wob_relief", "combined")
     assert float(offered["maneuver_duration_s"]) > 0.0

@@ -49,6 +49,7 @@ class Harness(AdvisorHarness):
             COMMAND_QOS,
         )
         self.sim: SimulatorNode | None = None
+        self.publish_rate_hz = PUBLISH_RATE_HZ  # the twin's, for simulate()
 
     def speed_twin(self, **parameters: Any) -> SimulatorNode:
         """The simulator in speed mode on land_3000m at 50 rpm and 50 kN, from rest."""
@@ -78,7 +79,7 @@ class Harness(AdvisorHarness):
         """Step the twin ``seconds`` of simulated time, ``chunk`` steps at a time, letting
         every node handle what is ready after each chunk."""
         assert self.sim is not None
-        for _ in range(round(seconds * PUBLISH_RATE_HZ / chunk)):
+        for _ in range(round(seconds * self.publish_rate_hz / chunk)):
             for _ in range(chunk):
                 assert self.sim.step_once()
             for _ in range(10):

@@ -177,7 +177,8 @@ def slice_coordinates(system: DrillString, state: HybridState, ups: float) -> tu
 # ---------------------------------------------------------------------------------------
 # Classification
 # ---------------------------------------------------------------------------------------
-def _counts(events: IntArray, *kinds: EventKind) -> IntArray:
+def count_events(events: IntArray, *kinds: EventKind) -> IntArray:
+    """Per trajectory, the events of ``kinds`` in a batch's ``event_counts``."""
     return np.asarray(np.sum(events[:, [int(k) for k in kinds]], axis=1), dtype=np.int64)
 
 
@@ -196,8 +197,10 @@ def _classify_windows(
         first = advance_batch(system, settled.y, settled.mode, point, window, settings.max_step)
         last = advance_batch(system, first.y, first.mode, point, window, settings.max_step)
     cycling = [
-        (_counts(r.event_counts, EventKind.STOP) > 0)
-        & (_counts(r.event_counts, EventKind.BREAKAWAY_FORWARD, EventKind.BREAKAWAY_BACKWARD) > 0)
+        (count_events(r.event_counts, EventKind.STOP) > 0)
+        & (count_events(
+            r.event_counts, EventKind.BREAKAWAY_FORWARD, EventKind.BREAKAWAY_BACKWARD
+        ) > 0)
         for r in (first, last)
     ]
     quiet = last.event_counts.sum(axis=1) == 0

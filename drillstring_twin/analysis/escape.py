@@ -44,8 +44,7 @@ calls a final window constant rotation.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass, replace
 from typing import Literal
 
@@ -68,10 +67,11 @@ from ..model import (
     classify,
     simulate,
 )
+from ..model._jit import kernel_threads
 from ..model.parameters import check_finite, check_non_negative, check_positive
-from .basins import slowest_stick_period
+from .basins import UNRESOLVED, slowest_stick_period
 from .boundaries import ROTATION
-from .lookahead import FATES, UNRESOLVED, PredictionSettings, certificates, follow
+from .lookahead import FATES, PredictionSettings, certificates, follow
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -510,23 +510,9 @@ def confirm(system: DrillString, state: HybridState, point: Commands, maneuver: 
         window.bit_speed, interval).regime == Regime.CONSTANT_ROTATION
 
 
-@contextmanager
-def _kernel_threads(serial: bool) -> Iterator[None]:
-    """Numba's parallel kernels on this thread only while ``serial`` (numba's thread count
-    is thread-local; without numba nothing is parallel)."""
-    try:
-        import numba
-    except ImportError:
-        serial = False
-    if not serial:
-        yield
-        return
-    previous = numba.get_num_threads()
-    numba.set_num_threads(1)
-    try:
-        yield
-    finally:
-        numba.set_num_threads(previous)
+def _search_threads(serial: bool) -> AbstractContextManager[None]:
+    """The search's batches on the calling thread alone while ``serial``."""
+    return kernel_threads(1) if serial else nullcontext()
 
 
 def _search(system: DrillString, state: HybridState, point: Commands, limits: ManeuverLimits,
@@ -560,7 +546,7 @@ def search_escape(system: DrillString, state: HybridState, point: Commands,
     """The grid of the search (module docstring), judged: every cell when ``exhaustive``,
     else in waves of cost up to the first accepted cell; cheapest first."""
     search = _search(system, state, point, limits, settings, attractors)
-    with _kernel_threads(search.settings.serial):
+    with _search_threads(search.settings.serial):
         return _grid_search(search, exhaustive)
 
 
@@ -574,7 +560,7 @@ def plan_escape(system: DrillString, state: HybridState, point: Commands,
     sticking; from a state already bound for rotation the cheapest cell wins all the same.
     """
     search = _search(system, state, point, limits, settings, attractors)
-    with _kernel_threads(search.settings.serial):
+    with _search_threads(search.settings.serial):
         accepted = [c for c in _grid_search(search, exhaustive=False) if c.accepted]
         if not accepted:
             return None

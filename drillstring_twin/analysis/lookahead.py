@@ -62,15 +62,14 @@ from ..model import (
 )
 from ..model.equilibria import sticking_exists
 from ..model.parameters import check_non_negative, check_positive
-from .basins import slowest_stick_period
+from .basins import BASIN_LABELS, UNRESOLVED, count_events, slowest_stick_period
 from .boundaries import ROTATION, STICK_SLIP, STICKING
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-UNRESOLVED = "unresolved"
-FATES = (ROTATION, STICK_SLIP, STICKING, UNRESOLVED)
-"""Member labels; a member's code is its index here."""
+FATES = BASIN_LABELS
+"""Member labels (those of the basins); a member's code is its index here."""
 
 ROTATION_SPEED_MARGIN = 0.25
 """Inside the rotation's certified ellipsoid the bit speed stays within this fraction of
@@ -277,10 +276,6 @@ class Fates:
         return float(np.mean(self.codes == FATES.index(label)))
 
 
-def _counts(events: IntArray, *kinds: EventKind) -> IntArray:
-    return np.asarray(np.sum(events[:, [int(k) for k in kinds]], axis=1), dtype=np.int64)
-
-
 def follow(
     system: DrillString, states: FloatArray, modes: IntArray, point: Commands,
     settings: PredictionSettings, attractors: frozenset[str] | None = None,
@@ -311,7 +306,7 @@ def follow(
         )
         elapsed += step
         states[active], modes[active] = result.y, result.mode
-        stopped = active[_counts(result.event_counts, EventKind.STOP) > 0]
+        stopped = active[count_events(result.event_counts, EventKind.STOP) > 0]
         first_stop[stopped[np.isnan(first_stop[stopped])]] = elapsed
         last_stop[stopped] = elapsed
         for label, ellipsoid, mode in (

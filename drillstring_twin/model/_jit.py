@@ -8,7 +8,8 @@ The kernels are plain Python over numpy arrays; numba compiles them when it is i
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any, TypeVar, cast
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -32,10 +33,16 @@ try:
 
     prange: Callable[..., range] = numba.prange
 
-    def set_kernel_threads(count: int) -> None:
-        """Run the parallel kernels launched from the calling thread on ``count`` threads
-        (numba's thread count is per launching thread)."""
+    @contextmanager
+    def kernel_threads(count: int) -> Iterator[None]:
+        """Within the block, run the parallel kernels launched from the calling thread on
+        ``count`` threads (numba's thread count is per launching thread)."""
+        previous = numba.get_num_threads()
         numba.set_num_threads(count)
+        try:
+            yield
+        finally:
+            numba.set_num_threads(previous)
 except ImportError:
     JIT_ENABLED = False
 
@@ -46,5 +53,7 @@ except ImportError:
     jit_parallel = jit
     prange = range
 
-    def set_kernel_threads(count: int) -> None:
+    @contextmanager
+    def kernel_threads(count: int) -> Iterator[None]:
         """No numba: every kernel runs on the calling thread already."""
+        yield

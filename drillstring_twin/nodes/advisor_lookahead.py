@@ -59,8 +59,9 @@ from drillstring_twin.model import (
 )
 
 from .interface import DIAGNOSTICS_QOS, ESCAPE_SERVICE, PREDICTION_TOPIC
-from .lookahead_worker import Job, LookAheadWorker
+from .lookahead_worker import Job, LookAheadWorker, Results
 from .parameter_spec import Apply, ParameterSpec
+from .simulator_diagnostics import diagnostic_text
 
 if TYPE_CHECKING:
     from .advisor import AdvisorNode
@@ -161,23 +162,17 @@ def _string(params: ModelParameters, loop: SpeedLoop | None) -> DrillString:
 def _status(name: str, level: Level, message: str, values: Mapping[str, object]) -> DiagnosticArray:
     status = DiagnosticStatus(
         level=bytes([int(level)]), name=name, message=message, hardware_id="drillstring",
-        values=[KeyValue(key=k, value=_text(v)) for k, v in values.items()],
+        values=[KeyValue(key=k, value=diagnostic_text(v)) for k, v in values.items()],
     )
     return DiagnosticArray(status=[status])
 
 
-def _text(value: object) -> str:
-    return f"{value:.9g}" if isinstance(value, float) else str(value)
-
-
 @dataclass
 class EscapeRun:
-    """An escape under way: the maneuver, the commands before and during it, and when
-    (node clock, ns) the commands are restored and the outcome is judged."""
+    """An escape under way: the commands to restore, and when (node clock, ns) they are
+    restored and the outcome is judged."""
 
-    maneuver: Maneuver
     original: Command | SpeedCommand
-    pulse: Command | SpeedCommand
     restore_ns: int
     judge_ns: int = 0
     give_up_ns: int = 0
@@ -322,7 +317,7 @@ class LookAhead:
         self._publisher.publish(self._prediction_message(name, prediction, source, results))
 
     def _prediction_message(
-        self, name: str, prediction: Prediction, job: Job, results: Any
+        self, name: str, prediction: Prediction, job: Job, results: Results
     ) -> DiagnosticArray:
         scale = self._scale()
         predicted = prediction.predicted_attractor
@@ -375,7 +370,7 @@ class LookAhead:
         run = self._run or self._last_run
         values["escape_state"] = "idle" if run is None else run.state
         values["escape_message"] = "" if run is None else run.message
-        return {k: _text(v) for k, v in values.items()}
+        return {k: diagnostic_text(v) for k, v in values.items()}
 
     def _maneuver_values(self, maneuver: Maneuver) -> dict[str, object]:
         scale = self._scale()
@@ -418,7 +413,7 @@ class LookAhead:
         now = node.get_clock().now().nanoseconds
         duration_ns = round(1e9 * scale.time_to_si(maneuver.duration))
         text = maneuver.describe(scale)
-        self._run = EscapeRun(maneuver, original, pulse, now + duration_ns,
+        self._run = EscapeRun(original, now + duration_ns,
                               message=f"{text}, then back to the commands in force")
         node.apply_own_command(pulse, "advisor (escape)")
         node.get_logger().info(f"escape: {text}")  # type: ignore[no-untyped-call]

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from drillstring_twin.analysis.escape import Maneuver, ManeuverLimits, plan_escape
 from drillstring_twin.analysis.lookahead import Prediction, PredictionSettings, predict
 from drillstring_twin.model import Commands, DrillString, HybridState, ParameterError
-from drillstring_twin.model._jit import set_kernel_threads
+from drillstring_twin.model._jit import kernel_threads
 
 
 @dataclass(frozen=True)
@@ -111,16 +111,16 @@ class LookAheadWorker:
         self._thread.join(timeout_s)
 
     def _run(self) -> None:
-        set_kernel_threads(1)  # one core for the look-ahead, the other for twin and executor
-        while True:
-            with self._lock:
-                while self._job is None and not self._stopping:
-                    self._lock.wait()
-                if self._stopping:
-                    return
-                job, self._job = self._job, None
-                assert job is not None
-            self._serve(job)
+        with kernel_threads(1):  # one core for the look-ahead, the other for twin and node
+            while True:
+                with self._lock:
+                    while self._job is None and not self._stopping:
+                        self._lock.wait()
+                    if self._stopping:
+                        return
+                    job, self._job = self._job, None
+                    assert job is not None
+                self._serve(job)
 
     def _serve(self, job: Job) -> None:
         try:

@@ -50,7 +50,7 @@ class Snapshot:
     graph: GraphCheck
 
 
-def _text(value: object) -> str:
+def diagnostic_text(value: object) -> str:
     """A diagnostic value as text (floats to 9 significant digits)."""
     return f"{value:.9g}" if isinstance(value, float) else str(value)
 
@@ -91,7 +91,7 @@ class DiagnosticsReport:
     ) -> DiagnosticStatus:
         return DiagnosticStatus(
             level=level, name=f"{self.prefix}: {name}", message=message, hardware_id=HARDWARE_ID,
-            values=[KeyValue(key=k, value=_text(v)) for k, v in values.items()],
+            values=[KeyValue(key=k, value=diagnostic_text(v)) for k, v in values.items()],
         )
 
     def _regime(self, snap: Snapshot) -> DiagnosticStatus:
