@@ -29,6 +29,10 @@ SURFACE_TORQUE_COMMAND = "cmd/surface_torque"
 SURFACE_SPEED_COMMAND = "cmd/surface_speed"
 WOB_COMMAND = "cmd/wob"
 DIAGNOSTICS = "/diagnostics"
+ADVISORY = "advisory"
+RECOMMENDED_SURFACE_TORQUE = "advisor/recommended_surface_torque"
+RECOMMENDED_SURFACE_SPEED = "advisor/recommended_surface_speed"
+RECOMMENDED_WOB = "advisor/recommended_wob"
 TOPIC_TYPES = {
     JOINT_STATES: "sensor_msgs/msg/JointState",
     BIT_TORQUE: "geometry_msgs/msg/WrenchStamped",
@@ -37,6 +41,10 @@ TOPIC_TYPES = {
     SURFACE_SPEED_COMMAND: "std_msgs/msg/Float64",
     WOB_COMMAND: "std_msgs/msg/Float64",
     DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+    ADVISORY: "diagnostic_msgs/msg/DiagnosticArray",
+    RECOMMENDED_SURFACE_TORQUE: "std_msgs/msg/Float64",
+    RECOMMENDED_SURFACE_SPEED: "std_msgs/msg/Float64",
+    RECOMMENDED_WOB: "std_msgs/msg/Float64",
 }
 """The message type the bag tools expect on each topic of the twin."""
 
@@ -281,3 +289,74 @@ def read_diagnostic_values(reader: Any, path: Path, keys: set[str]) -> dict[str,
                 if item.key in keys:
                     found[item.key] = item.value
     return found
+
+
+def read_diagnostic_statuses(
+    reader: Any, path: Path, name_suffix: str
+) -> list[tuple[int, dict[str, str]]]:
+    """``(log time, key -> value)`` of every ``/diagnostics`` status named ``*name_suffix``."""
+    found: list[tuple[int, dict[str, str]]] = []
+    for connection, log_ns, raw in iterate(reader, path, find_connections(reader, DIAGNOSTICS)):
+        for status in deserialize(reader, path, connection, raw).status:
+            if str(status.name).endswith(name_suffix):
+                found.append((log_ns, {item.key: item.value for item in status.values}))
+    return found
+
+
+ADVISORY_LEVELS = ("OK", "WARN", "ERROR", "STALE")
+"""``diagnostic_msgs/DiagnosticStatus`` levels 0 ... 3 by name."""
+
+ADVISORY_STATUS_SUFFIX = ": advisory"
+
+
+@dataclass(frozen=True)
+class Advisory:
+    """One ``advisory`` message of the multistability advisor."""
+
+    log_ns: int
+    level: str  # one of ADVISORY_LEVELS
+    region: str  # "unknown" when the advisory has none
+    message: str
+    recommendation: str  # "hold", "raise_torque", ...; "none" when there is none
+
+
+def _level_name(level: int | bytes) -> str | None:
+    value = int.from_bytes(level, "little") if isinstance(level, bytes) else int(level)
+    return ADVISORY_LEVELS[value] if 0 <= value < len(ADVISORY_LEVELS) else None
+
+
+def read_advisories(reader: Any, path: Path, namespace: str | None = None) -> list[Advisory]:
+    """Every ``advisory`` message (empty if the topic is absent); BagError unless each holds
+    one ``...: advisory`` status with a level of :data:`ADVISORY_LEVELS`."""
+    advisories = []
+    for connection, log_ns, raw in iterate(
+        reader, path, find_connections(reader, ADVISORY, namespace)
+    ):
+        statuses = [
+            status
+            for status in deserialize(reader, path, connection, raw).status
+            if str(status.name).endswith(ADVISORY_STATUS_SUFFIX)
+        ]
+        if len(statuses) != 1:
+            raise BagError(
+                f"{path}: a {connection.topic} message holds {len(statuses)} "
+                f"'...{ADVISORY_STATUS_SUFFIX}' statuses, not one; it is not the advisor's"
+            )
+        status = statuses[0]
+        level = _level_name(status.level)
+        if level is None:
+            raise BagError(
+                f"{path}: a {connection.topic} message has level {status.level!r}, not one "
+                f"of {'/'.join(ADVISORY_LEVELS)} (0-3)"
+            )
+        values = {item.key: item.value for item in status.values}
+        advisories.append(
+            Advisory(
+                log_ns=log_ns,
+                level=level,
+                region=str(values.get("region", "unknown")),
+                message=str(status.message),
+                recommendation=str(values.get("recommendation", "none")),
+            )
+        )
+    return advisories
