@@ -191,7 +191,10 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:  # type: ignor
     info.set_defaults(func=_guarded("info", _info))
 
     plot = _subcommand(
-        commands, "plot", "Fig. 3-style time responses with regime bands", PLOT_CODES
+        commands,
+        "plot",
+        "Fig. 3-style time responses with regime bands, the commands and the advisor's level",
+        PLOT_CODES,
     )
     plot.add_argument("--png", type=Path, required=True, metavar="FILE", help="output image")
     plot.add_argument("--pipe", type=positive_int, default=1, help="pipe to show (default 1)")

@@ -13,10 +13,11 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from .reading import (
     RECOMMENDED_SURFACE_SPEED,
@@ -125,7 +126,7 @@ def _drive_mode(statuses: list[tuple[int, dict[str, str]]], torque: int, speed: 
     return "speed" if speed and not torque else "torque"
 
 
-def read_commands(reader: Any, path: Any, namespace: str | None = None) -> RecordedCommands:
+def read_commands(reader: Any, path: Path, namespace: str | None = None) -> RecordedCommands:
     """The commands, recommendations and reported operating points of a bag."""
     torque = read_scalar(reader, path, SURFACE_TORQUE_COMMAND, namespace)
     speed = read_scalar(reader, path, SURFACE_SPEED_COMMAND, namespace)
@@ -153,7 +154,7 @@ def read_commands(reader: Any, path: Any, namespace: str | None = None) -> Recor
     )
 
 
-def refused(series: ScalarSeries, negative_allowed: bool = False) -> np.ndarray:
+def refused(series: ScalarSeries, negative_allowed: bool = False) -> NDArray[np.bool_]:
     """Which commands the twin refuses whatever its limits: non-finite ones, and negative
     ones unless ``negative_allowed`` (a surface torque may be negative; a WOB or setpoint
     may not)."""
