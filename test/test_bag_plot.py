@@ -24,7 +24,7 @@ from std_msgs.msg import Float64
 
 from drillstring_twin.bag_cli import register_cli
 from drillstring_twin.bags import BagError, BagWriter, TopicInfo, qos_profile
-from drillstring_twin.bags.command_series import Timeline, read_commands
+from drillstring_twin.bags.command_series import Timeline, level_changes, read_commands
 from drillstring_twin.bags.metadata import INFINITE_NANOSECONDS
 from drillstring_twin.bags.plot import command_panel, plot_bag
 from drillstring_twin.bags.reading import open_bag, read_advisories
@@ -43,7 +43,7 @@ RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 
 # (plot time s, level byte, region, recommendation)
 ADVISORIES = [
-    (-0.5, 3, "unknown", "none"),  # before the run: overtaken before the axis starts
+    (-0.5, 3, "unknown", "none"),  # before the first joint_states: in force at the start
     (0.2, 1, "tristable", "raise_torque"),
     (0.8, 2, "monostable_sticking", "none"),
     (1.4, 0, "monostable_rotation", "hold"),
@@ -129,12 +129,17 @@ def torque_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     )
 
 
+def timeline() -> Timeline:
+    """The plot's time axis of :func:`write_run`'s bags: the joint_states stamps."""
+    steps = np.arange(1, STEPS + 1)
+    return Timeline(T0 + steps * 10 * MS, steps / 100)
+
+
 def panel_of(path: Path) -> CommandPanel | None:
     with open_bag(path) as reader:
         commands = read_commands(reader, path)
         advisories = read_advisories(reader, path)
-    log_ns = T0 + np.arange(1, STEPS + 1) * 10 * MS
-    return command_panel(commands, advisories, Timeline(log_ns, np.arange(1, STEPS + 1) / 100))
+    return command_panel(commands, advisories, timeline())
 
 
 def corners(line: StepLine) -> list[tuple[float, float]]:
@@ -154,6 +159,13 @@ def test_read_advisories_returns_the_levels_regions_and_times_written(torque_run
     ]
     assert [a.log_ns for a in advisories] == [log_time(at) for at, *_ in ADVISORIES]
     assert advisories[1].message == "tristable; raise_torque"
+    bands = timeline().bands(level_changes([*advisories, advisories[-1]]))  # a repeat merged
+    assert [(round(start, 3), round(end, 3), value) for start, end, value in bands] == [
+        (0.01, 0.2, ("STALE", "unknown")),
+        (0.2, 0.8, ("WARN", "tristable")),
+        (0.8, 1.4, ("ERROR", "monostable_sticking")),
+        (1.4, 2.0, ("OK", "monostable_rotation")),
+    ]
 
 
 def test_steps_hold_each_value_until_the_next_over_the_whole_axis() -> None:
