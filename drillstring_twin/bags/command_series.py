@@ -31,7 +31,7 @@ from .reading import (
     IntArray,
     ScalarSeries,
     read_diagnostic_statuses,
-    read_scalar,
+    read_scalars,
 )
 
 Value = TypeVar("Value")
@@ -42,6 +42,14 @@ WOB_KEY = "wob_n"
 SURFACE_TORQUE_KEY = "surface_torque_nm"
 SETPOINT_KEY = "setpoint_command_rad_s"
 DRIVE_MODE_KEY = "drive_mode"
+SCALAR_TOPICS = [
+    WOB_COMMAND,
+    SURFACE_TORQUE_COMMAND,
+    SURFACE_SPEED_COMMAND,
+    RECOMMENDED_WOB,
+    RECOMMENDED_SURFACE_TORQUE,
+    RECOMMENDED_SURFACE_SPEED,
+]
 
 
 @dataclass(frozen=True)
@@ -128,10 +136,10 @@ def _drive_mode(statuses: list[tuple[int, dict[str, str]]], torque: int, speed: 
 
 def read_commands(reader: Any, path: Path, namespace: str | None = None) -> RecordedCommands:
     """The commands, recommendations and reported operating points of a bag."""
-    torque = read_scalar(reader, path, SURFACE_TORQUE_COMMAND, namespace)
-    speed = read_scalar(reader, path, SURFACE_SPEED_COMMAND, namespace)
-    regime = read_diagnostic_statuses(reader, path, REGIME_STATUS)
-    top_drive = read_diagnostic_statuses(reader, path, TOP_DRIVE_STATUS)
+    scalars = read_scalars(reader, path, SCALAR_TOPICS, namespace)
+    statuses = read_diagnostic_statuses(reader, path, [REGIME_STATUS, TOP_DRIVE_STATUS])
+    regime, top_drive = statuses[REGIME_STATUS], statuses[TOP_DRIVE_STATUS]
+    torque, speed = scalars[SURFACE_TORQUE_COMMAND], scalars[SURFACE_SPEED_COMMAND]
     mode = _drive_mode(top_drive, torque.log_ns.size, speed.log_ns.size)
     if mode == "speed":
         setpoints = {at: _number(values, SETPOINT_KEY) for at, values in top_drive}
@@ -146,10 +154,10 @@ def read_commands(reader: Any, path: Path, namespace: str | None = None) -> Reco
     recommended_drive = RECOMMENDED_SURFACE_SPEED if mode == "speed" else RECOMMENDED_SURFACE_TORQUE
     return RecordedCommands(
         drive_mode=mode,
-        wob=read_scalar(reader, path, WOB_COMMAND, namespace),
+        wob=scalars[WOB_COMMAND],
         drive=speed if mode == "speed" else torque,
-        wob_recommended=read_scalar(reader, path, RECOMMENDED_WOB, namespace),
-        drive_recommended=read_scalar(reader, path, recommended_drive, namespace),
+        wob_recommended=scalars[RECOMMENDED_WOB],
+        drive_recommended=scalars[recommended_drive],
         reported=reported,
     )
 

@@ -262,11 +262,24 @@ def read_bit_torque(reader: Any, path: Path, namespace: str | None = None) -> Wr
 
 def read_scalar(reader: Any, path: Path, name: str, namespace: str | None = None) -> ScalarSeries:
     """Every ``std_msgs/Float64`` message of topic ``name`` (empty if the topic is absent)."""
-    log, values = [], []
-    for connection, log_ns, raw in iterate(reader, path, find_connections(reader, name, namespace)):
+    return read_scalars(reader, path, [name], namespace)[name]
+
+
+def read_scalars(
+    reader: Any, path: Path, names: list[str], namespace: str | None = None
+) -> dict[str, ScalarSeries]:
+    """:func:`read_scalar` of each of ``names``, in one pass through the bag."""
+    topics = {c.topic: name for name in names for c in find_connections(reader, name, namespace)}
+    found: dict[str, tuple[list[int], list[float]]] = {name: ([], []) for name in names}
+    connections = [c for c in reader.connections if c.topic in topics]
+    for connection, log_ns, raw in iterate(reader, path, connections):
+        log, values = found[topics[connection.topic]]
         log.append(log_ns)
         values.append(deserialize(reader, path, connection, raw).data)
-    return ScalarSeries(np.asarray(log, dtype=np.int64), np.asarray(values, dtype=float))
+    return {
+        name: ScalarSeries(np.asarray(log, dtype=np.int64), np.asarray(values, dtype=float))
+        for name, (log, values) in found.items()
+    }
 
 
 def read_regimes(reader: Any, path: Path, namespace: str | None = None) -> list[tuple[int, str]]:
@@ -292,14 +305,16 @@ def read_diagnostic_values(reader: Any, path: Path, keys: set[str]) -> dict[str,
 
 
 def read_diagnostic_statuses(
-    reader: Any, path: Path, name_suffix: str
-) -> list[tuple[int, dict[str, str]]]:
-    """``(log time, key -> value)`` of every ``/diagnostics`` status named ``*name_suffix``."""
-    found: list[tuple[int, dict[str, str]]] = []
+    reader: Any, path: Path, name_suffixes: list[str]
+) -> dict[str, list[tuple[int, dict[str, str]]]]:
+    """For each of ``name_suffixes``, ``(log time, key -> value)`` of every ``/diagnostics``
+    status whose name ends with it."""
+    found: dict[str, list[tuple[int, dict[str, str]]]] = {suffix: [] for suffix in name_suffixes}
     for connection, log_ns, raw in iterate(reader, path, find_connections(reader, DIAGNOSTICS)):
         for status in deserialize(reader, path, connection, raw).status:
-            if str(status.name).endswith(name_suffix):
-                found.append((log_ns, {item.key: item.value for item in status.values}))
+            for suffix in name_suffixes:
+                if str(status.name).endswith(suffix):
+                    found[suffix].append((log_ns, {item.key: item.value for item in status.values}))
     return found
 
 
