@@ -33,7 +33,6 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -59,6 +58,7 @@ from ..model.parameters import check_finite, check_positive
 from ..output import save_figure
 from .boundaries import ROTATION, STICK_SLIP, STICKING
 from .parallel import Executor, run_tasks
+from .progress import ProgressCallback
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -71,8 +71,6 @@ ZENO = -2  # internal: an event limit was hit (Zeno chatter); reported as unreso
 
 DEFAULT_MAX_STEP = 5e-3
 DEFAULT_CHUNK = 256
-
-ProgressCallback = Callable[[int, int, str], None]
 
 _KERNEL_LOCK = threading.Lock()
 """Serialises numba-parallel batches within one process (threads of a Dask worker)."""
@@ -381,6 +379,8 @@ def compute_basins(
     interrupted = False
     done = 0
     integrated = 0.0
+    if progress is not None:
+        progress(0, flat.size, f"{len(tasks)} chunks on {plan.describe()}")
     try:
         for index, (codes, units) in run_tasks(basin_chunk, tasks, plan):
             flat[index * size : index * size + codes.size] = codes

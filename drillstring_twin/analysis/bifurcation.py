@@ -39,12 +39,17 @@ from .periodic import (
     stick_slip_branch,
     torsional_branch,
 )
+from .progress import ProgressCallback, Stages
 
 FloatArray = NDArray[np.float64]
 
 DIAGRAM_POINT_TYPES = ("H", "F1", "BEB", "ML", "F2", "F", "GR-SL", "TR", "PD")
 """ML (the motor limit, where the speed loop can no longer hold its setpoint) is found only
 under a speed loop (:mod:`.speed_bifurcation`)."""
+
+DIAGRAM_STAGES = 3
+"""Stages of a diagram's progress: the equilibria, the torsional oscillations, the
+stick-slip cycles."""
 
 
 class PlotAxes(NamedTuple):
@@ -191,23 +196,26 @@ def bifurcation_diagram(
     bounds: Sequence[float],
     *,
     orbit_options: OrbitOptions | None = None,
-    progress: Progress | None = None,
+    progress: ProgressCallback | None = None,
 ) -> BifurcationDiagram:
     """The full one-parameter diagram of a path; Ctrl-C returns the part computed so far
-    (``interrupted`` is then set)."""
+    (``interrupted`` is then set). ``progress`` counts its :data:`DIAGRAM_STAGES`, with the
+    continuation's steps as notes."""
     path = CommandPath(vary, fixed)
     window = check_bounds(bounds)
     diagram = BifurcationDiagram(system.params.n_pipes, vary, path.fixed, window)
+    stages = Stages(progress, DIAGRAM_STAGES)
     try:
         _equilibria(system, path, window, diagram)
+        stages.finish("equilibria")
         marks = {p.type: p.value for p in diagram.points}
         low, high = window
         a, b = marks.get("BEB", low), marks.get("H", high)
         # a simulated cycle is looked for between BEB and H (the window where it usually lives)
         candidates = [float(np.clip(a + f * (b - a), low, high)) for f in (0.5, 0.3, 0.7)]
-        periodic_branches(
-            system, path, window, diagram, candidates, orbit_options, progress
-        )
+        periodic_branches(system, path, window, diagram, candidates, orbit_options, stages)
+        if not diagram.interrupted:
+            stages.finish("stick-slip cycles", through=DIAGRAM_STAGES)
     except KeyboardInterrupt:
         diagram.interrupted = True
         diagram.messages.append("interrupted")
@@ -243,18 +251,19 @@ def periodic_branches(
     diagram: BifurcationDiagram,
     candidates: Sequence[float],
     orbit_options: OrbitOptions | None,
-    progress: Progress | None,
+    stages: Stages,
     also_simulate: bool = False,
     simulation_start: Callable[[float], HybridState] | None = None,
 ) -> None:
     """The torsional branch from H to GR-SL and the stick-slip branch from the grazing orbit,
     recorded into ``diagram``. Without a grazing orbit (or with ``also_simulate``) also both
     ways from a cycle simulated at the first of ``candidates`` that reaches one (from rest,
-    then from ``simulation_start(value)`` if given), unless it lies on a known branch."""
+    then from ``simulation_start(value)`` if given), unless it lies on a known branch.
+    ``stages`` gets the continuation's steps as notes and counts the torsional branch done."""
     seed: Seed | None = None
     try:
         torsional, problem = torsional_branch(
-            system, path, window, orbit_options=orbit_options, progress=progress
+            system, path, window, orbit_options=orbit_options, progress=stages.note
         )
     except OrbitError as error:
         diagram.messages.append(f"torsional oscillations: {error}")
@@ -265,10 +274,11 @@ def periodic_branches(
             seed = grazing_seed(grazing, problem.layout)
     if diagram.interrupted:
         return
+    stages.finish("torsional oscillations")
     if seed is None:
         diagram.messages.append("stick-slip: no grazing orbit; starting from a simulated cycle")
     else:
-        _stick_slip(system, path, window, diagram, seed, orbit_options, progress)
+        _stick_slip(system, path, window, diagram, seed, orbit_options, stages.note)
         if diagram.interrupted or not also_simulate:
             return
     simulated = _simulated(system, path, candidates, simulation_start)
@@ -281,7 +291,7 @@ def periodic_branches(
         )
     else:
         for start in (simulated, Seed(simulated.u, simulated.p, -simulated.direction)):
-            _stick_slip(system, path, window, diagram, start, orbit_options, progress)
+            _stick_slip(system, path, window, diagram, start, orbit_options, stages.note)
             if diagram.interrupted:
                 return
 

@@ -19,7 +19,6 @@ from .boundary_closed_form import (
 from .boundary_compute import (
     DEFAULT_STICK_SLIP_SAMPLES,
     BoundaryOptions,
-    ProgressCallback,
     StickSlipOutcome,
     StickSlipTask,
     compute_boundaries,
@@ -55,6 +54,7 @@ from .boundary_model import (
 )
 from .boundary_plot import CURVE_STYLES, REGION_COLOURS, plot_boundaries, region_grid
 from .boundary_regions import ATTRACTORS, REGION_NAMES, ROTATION, STICK_SLIP, STICKING
+from .progress import ProgressCallback
 
 __all__ = [
     "ATTRACTORS", "CLOSED_FORM_CURVES", "CURVE_NAMES", "CURVE_STYLES",

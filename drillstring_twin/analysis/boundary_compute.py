@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,10 +35,9 @@ from .boundary_model import (
     closed_form_curves,
 )
 from .parallel import Executor, run_tasks
+from .progress import ProgressCallback
 
 DEFAULT_STICK_SLIP_SAMPLES = 26
-
-ProgressCallback = Callable[[int, int, str], None]
 
 _NUMERICAL_FAILURES = (ArithmeticError, RuntimeError, ValueError, np.linalg.LinAlgError)
 
@@ -175,6 +174,8 @@ def _run_stick_slip(
     """Run the tasks; a ``KeyboardInterrupt`` keeps the outcomes received so far."""
     run = _StickSlipRun({}, False, 0.0)
     started = time.perf_counter()
+    if progress is not None:
+        progress(0, total, f"{len(tasks)} tasks on {plan.describe()}")
     try:
         for index, (rows, stopped) in run_tasks(stick_slip_samples, tasks, plan):
             task = tasks[index]

@@ -32,7 +32,8 @@ from ..cli_args import (
 from ..cli_simulate import gain_argument, rig_argument, string_from_args, top_drive_from_args
 from ..model import CONTROLLERS, DRIVE_MODES, DrillString, ModelParameters
 from ..model.top_drive import GAIN_NAMES
-from ..output import ProgressLines, text_stream, write_json
+from ..output import text_stream, write_json
+from ..progress_bar import ProgressDisplay
 from .bifurcation import (
     PAPER_CASES,
     BifurcationDiagram,
@@ -42,6 +43,7 @@ from .bifurcation import (
     plot_diagram,
 )
 from .periodic import SpeedPath
+from .progress import ProgressCallback, part_of
 from .speed_bifurcation import RPM_PER_RAD_S, SpeedBifurcationDiagram, speed_bifurcation_diagram
 
 TORQUE_VARY = ("eps", "ups")
@@ -100,7 +102,7 @@ def _speed_summary(diagram: SpeedBifurcationDiagram, out: Any) -> None:
 
 
 def _speed_diagram(
-    args: argparse.Namespace, bounds: tuple[float, float]
+    args: argparse.Namespace, bounds: tuple[float, float], progress: ProgressCallback
 ) -> SpeedBifurcationDiagram:
     """The diagram of ``--drive speed``: SI arguments converted to the model's units."""
     params, scale, rig = string_from_args(args)
@@ -114,12 +116,13 @@ def _speed_diagram(
         window = (scale.speed_from_si(bounds[0]), scale.speed_from_si(bounds[1]))
     return speed_bifurcation_diagram(
         system, path, window, scale, rig="paper string" if rig is None else rig.name,
-        progress=_progress(args.quiet),
+        progress=progress,
     )
 
 
-def _progress(quiet: bool) -> ProgressLines:
-    return ProgressLines(not quiet, prefix="  ... ")
+def _display(command: str, quiet: bool) -> ProgressDisplay:
+    """The progress of ``command`` over the diagrams' stages (none with ``--quiet``)."""
+    return ProgressDisplay(command, "stages", enabled=not quiet)
 
 
 def _check_drive_flags(args: argparse.Namespace) -> None:
@@ -145,14 +148,16 @@ def _run_bifurcation(args: argparse.Namespace) -> int:
     bounds = check_sweep(args.range)
     diagram: BifurcationDiagram
     if args.drive == "speed":
-        speed_diagram = _speed_diagram(args, bounds)
+        with _display("bifurcation", args.quiet) as progress:
+            speed_diagram = _speed_diagram(args, bounds, progress)
         _speed_summary(speed_diagram, text_stream(args.json))
         diagram = speed_diagram
     else:
         system = DrillString(ModelParameters(n_pipes=args.n or 1))
-        diagram = bifurcation_diagram(
-            system, args.vary, args.fixed, bounds, progress=_progress(args.quiet)
-        )
+        with _display("bifurcation", args.quiet) as progress:
+            diagram = bifurcation_diagram(
+                system, args.vary, args.fixed, bounds, progress=progress
+            )
         _summary(diagram, text_stream(args.json))
     if args.json:
         write_json(diagram.to_json(), args.json)
@@ -164,13 +169,9 @@ def _run_bifurcation(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _reproduce_case(case: PaperCase, quiet: bool) -> tuple[bool, BifurcationDiagram]:
-    start = time.perf_counter()
-    system = DrillString(ModelParameters(n_pipes=case.n_pipes))
-    diagram = bifurcation_diagram(
-        system, case.vary, case.fixed, case.bounds, progress=_progress(quiet)
-    )
-    elapsed = time.perf_counter() - start
+def _print_case(case: PaperCase, diagram: BifurcationDiagram, elapsed: float) -> bool:
+    """The table of one paper case on standard output; whether every checked point is
+    within the tolerance."""
     fixed_name = "ups" if case.vary == "eps" else "eps"
     print(f"{case.figure}: n = {case.n_pipes}, {fixed_name} = {case.fixed:g}, vary {case.vary}")
     print(f"  {'point':<6} {'paper':>10} {'computed':>12} {'difference':>11}")
@@ -202,20 +203,30 @@ def _reproduce_case(case: PaperCase, quiet: bool) -> tuple[bool, BifurcationDiag
     if pd:
         print(f"  PD     paper: none; found: {', '.join(f'{v:.3f}' for v in pd)}")
     print(f"  ({elapsed:.1f} s)")
-    return passed, diagram
+    return passed
 
 
 def _run_reproduce(args: argparse.Namespace) -> int:
     wanted = {f"Fig. {f}" for f in args.figures}
-    all_passed = True
-    for case in PAPER_CASES:
-        if case.figure not in wanted:
-            continue
-        passed, diagram = _reproduce_case(case, args.quiet)
-        all_passed = all_passed and passed
-        if diagram.interrupted:
-            print("reproduce: interrupted", file=sys.stderr)
-            return EXIT_INTERRUPTED
+    cases = [case for case in PAPER_CASES if case.figure in wanted]
+    all_passed, interrupted = True, False
+    with _display("reproduce", args.quiet) as display:
+        for part, case in enumerate(cases):
+            start = time.perf_counter()
+            system = DrillString(ModelParameters(n_pipes=case.n_pipes))
+            diagram = bifurcation_diagram(
+                system, case.vary, case.fixed, case.bounds,
+                progress=part_of(display, part, len(cases)),
+            )
+            with display.paused():  # the table above the bar
+                passed = _print_case(case, diagram, time.perf_counter() - start)
+            all_passed = all_passed and passed
+            interrupted = diagram.interrupted
+            if interrupted:
+                break
+    if interrupted:
+        print("reproduce: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     verdict = "all within" if all_passed else "NOT all within"
     print(f"H, F1, BEB, F2, GR-SL: {verdict} {TOLERANCE_PERCENT:g} % of the paper")
     return EXIT_OK if all_passed else EXIT_FAILED

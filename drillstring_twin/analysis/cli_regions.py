@@ -17,9 +17,10 @@
 With ``--drive speed`` the first two work on the closed loop's maps in the (setpoint, WOB)
 plane of a rig and controller (:mod:`.cli_speed_regions`).
 
-Long runs print progress on standard error; Ctrl-C stops them, writes what was computed
-(marked as interrupted) and exits with 130. With ``--json -`` every human line goes to
-standard error.
+``boundaries`` and ``basins`` show their progress on standard error (a bar on a terminal,
+plain lines elsewhere, nothing with ``--quiet``: :mod:`..progress_bar`). Ctrl-C stops
+them, writes what was computed (marked as interrupted) and exits with 130. With
+``--json -`` every human line goes to standard error.
 """
 
 from __future__ import annotations
@@ -42,7 +43,8 @@ from ..cli_args import (
     positive_int,
 )
 from ..model import DrillString, ModelParameters, OperatingPoint
-from ..output import STDOUT, ProgressLines, text_stream, write_json
+from ..output import STDOUT, text_stream, write_json
+from ..progress_bar import ProgressDisplay
 from .basins import (
     BasinSettings,
     BasinSlice,
@@ -124,10 +126,11 @@ def _run_boundaries(args: argparse.Namespace) -> int:
         search_fractions=fractions,
     )
     started = time.perf_counter()
-    found = compute_boundaries_for_pipes(
-        ModelParameters(), args.n, eps_range, options,
-        _executor(args, "processes"), ProgressLines().counted, _boundaries_command(args),
-    )
+    with ProgressDisplay("boundaries", "samples", enabled=not args.quiet) as progress:
+        found = compute_boundaries_for_pipes(
+            ModelParameters(), args.n, eps_range, options,
+            _executor(args, "processes"), progress, _boundaries_command(args),
+        )
     interrupted = False
     for n, boundaries in found.items():
         path = write_boundaries(boundaries, outputs[n])
@@ -254,9 +257,8 @@ def _run_basins(args: argparse.Namespace) -> int:
         transient=args.transient, window=args.window, max_step=args.max_step,
         chunk_size=args.chunk,
     )
-    result = compute_basins(
-        params, point, grid, settings, _executor(args, "inline"), ProgressLines().counted
-    )
+    with ProgressDisplay("basins", "cells", enabled=not args.quiet) as progress:
+        result = compute_basins(params, point, grid, settings, _executor(args, "inline"), progress)
     out = text_stream(args.json)
     for label, fraction in result.fractions().items():
         print(f"{label:<18} {100.0 * fraction:6.2f} %", file=out)
@@ -273,6 +275,11 @@ def _run_basins(args: argparse.Namespace) -> int:
 
 
 def _add_parallel_options(parser: argparse.ArgumentParser) -> None:
+    """``--scheduler``, ``--workers`` and ``--quiet`` of the long commands."""
+    parser.add_argument(
+        "--quiet", action="store_true",
+        help="no progress on standard error (else a bar on a terminal, lines elsewhere)",
+    )
     parser.add_argument(
         "--scheduler", metavar="ADDRESS",
         help="run on this Dask distributed scheduler (e.g. tcp://127.0.0.1:8786)",

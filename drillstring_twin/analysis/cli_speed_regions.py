@@ -36,11 +36,13 @@ from ..cli_simulate import gain_argument, rig_argument
 from ..model import CONTROLLERS, DRIVE_MODES, ParameterError, Rig, SpeedPoint, override_rig
 from ..model.top_drive import TopDrive
 from ..output import text_stream, write_json
+from ..progress_bar import ProgressDisplay
 from ..resources import config_file
 from .boundary_file import BoundaryFileMissingError
 from .boundary_model import Provenance
 from .parallel import Executor, run_tasks
 from .periodic.speed_limits import speed_stick_slip_window
+from .progress import ProgressCallback
 from .speed_boundary_compute import (
     RAD_S_PER_RPM,
     SHIPPED_SPEED_MAPS,
@@ -112,20 +114,42 @@ def _plane(args: argparse.Namespace, rig: Rig) -> SpeedMapRange:
         raise ArgumentRangeError(f"argument --setpoint-rpm/--wob-range-n: {error}") from None
 
 
-def _progress(controller: str) -> Any:
-    def report(line: str) -> None:
-        print(f"{controller}: {line}", file=sys.stderr, flush=True)
-
-    return report
+MapTask = tuple[Rig, TopDrive, SpeedMapRange, bool, str]
+"""The rig, its top drive, the plane, whether with the stick-slip windows, the command."""
 
 
-def _map_task(task: tuple[Rig, TopDrive, SpeedMapRange, bool, str]) -> SpeedBoundaries:
+def _map_task(task: MapTask, progress: ProgressCallback | None = None) -> SpeedBoundaries:
     """One controller's map (a task for :func:`.parallel.run_tasks`)."""
     rig, top_drive, plane, with_stick_slip, command = task
     return compute_speed_boundaries(
-        rig, top_drive, plane, with_stick_slip=with_stick_slip,
-        progress=_progress(top_drive.controller), command=command,
+        rig, top_drive, plane, with_stick_slip=with_stick_slip, progress=progress,
+        command=command,
     )
+
+
+def _compute_maps(
+    tasks: list[MapTask], workers: int, progress: ProgressCallback
+) -> dict[int, SpeedBoundaries]:
+    """The maps by task index. One map is computed here, its setpoints counted as they are
+    done; several run on ``workers`` processes, each map's setpoints counted when it
+    arrives (in this process). Ctrl-C keeps the maps that are complete."""
+    if len(tasks) == 1:
+        return {0: _map_task(tasks[0], progress)}
+    executor = Executor(local="processes", workers=workers)
+    counted = [task[2].samples if task[3] else 0 for task in tasks]
+    total, done = sum(counted), 0
+    maps: dict[int, SpeedBoundaries] = {}
+    if total:
+        progress(0, total, f"{len(tasks)} maps on {executor.describe()}")
+    try:
+        for index, boundaries in run_tasks(_map_task, tasks, executor):
+            maps[index] = boundaries
+            done += counted[index]
+            if total:
+                progress(done, total, f"{tasks[index][1].controller}: map done")
+    except KeyboardInterrupt:
+        pass  # the caller says which maps are missing
+    return maps
 
 
 def run_speed_boundaries(args: argparse.Namespace) -> int:
@@ -144,14 +168,12 @@ def run_speed_boundaries(args: argparse.Namespace) -> int:
         for c in controllers
     ]
     started = time.perf_counter()
-    executor = Executor(local="processes", workers=args.workers or min(len(tasks), 2))
-    maps: dict[str, SpeedBoundaries] = {}
-    try:
-        for index, boundaries in run_tasks(_map_task, tasks, executor):
-            maps[controllers[index]] = boundaries
-    except KeyboardInterrupt:
-        print("interrupted: writing the maps that are complete", file=sys.stderr)
+    with ProgressDisplay("boundaries", "setpoints", enabled=not args.quiet) as progress:
+        found = _compute_maps(tasks, args.workers or min(len(tasks), 2), progress)
+    maps = {controllers[index]: boundaries for index, boundaries in found.items()}
     interrupted = len(maps) < len(controllers)
+    if interrupted:
+        print("interrupted: writing the maps that are complete", file=sys.stderr)
     for controller in controllers:
         if controller not in maps:
             continue

@@ -41,10 +41,10 @@ from .bifurcation import (
     check_bounds,
     periodic_branches,
 )
-from .continuation import Progress
 from .periodic import OrbitError, OrbitOptions, SpeedPath, held_hopf_value
 from .periodic.segments import kernel_state
 from .periodic.shooting import check_path
+from .progress import ProgressCallback, Stages
 from .speed_verification import wound_up
 
 FloatArray = NDArray[np.float64]
@@ -54,6 +54,9 @@ EQUILIBRIUM_SAMPLES = 600
 """Points of the sampled held rotation and sticking branches."""
 PEAK_SAMPLES = 100
 """Samples per slip phase from which an orbit's peak bit speed is taken."""
+SPEED_DIAGRAM_STAGES = 4
+"""Stages of a diagram's progress: the held equilibria, the torsional oscillations, the
+stick-slip cycles, the peak bit speeds."""
 
 
 @dataclass
@@ -144,11 +147,11 @@ def speed_bifurcation_diagram(
     *,
     rig: str = "",
     orbit_options: OrbitOptions | None = None,
-    progress: Progress | None = None,
+    progress: ProgressCallback | None = None,
 ) -> SpeedBifurcationDiagram:
     """The full one-parameter diagram of a speed-driven string along ``path`` (values
     nondimensional; ``scale`` gives them in SI). Ctrl-C returns the part computed so far
-    (``interrupted`` is then set)."""
+    (``interrupted`` is then set). ``progress`` counts :data:`SPEED_DIAGRAM_STAGES`."""
     check_path(system, path)
     window = check_bounds(bounds)
     loop = system.loop
@@ -157,15 +160,19 @@ def speed_bifurcation_diagram(
         system.params.n_pipes, path.vary, path.fixed, window, scale=scale,
         controller=loop.controller, rig=rig,
     )
+    stages = Stages(progress, SPEED_DIAGRAM_STAGES)
     try:
         unheld = _held_equilibria(system, path, window, diagram)
+        stages.finish("held equilibria")
         candidates = _simulation_candidates(window, unheld)
         periodic_branches(
-            system, path, window, diagram, candidates, orbit_options, progress,
+            system, path, window, diagram, candidates, orbit_options, stages,
             also_simulate=True, simulation_start=lambda value: wound_up_start(system, path, value),
         )
         if not diagram.interrupted:  # an interrupted diagram is written without peaks
+            stages.finish("stick-slip cycles", through=SPEED_DIAGRAM_STAGES - 1)
             _add_peaks(system, path, diagram)
+            stages.finish("peak bit speeds")
     except KeyboardInterrupt:
         diagram.interrupted = True
         diagram.messages.append("interrupted")

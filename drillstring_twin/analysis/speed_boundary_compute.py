@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,6 +22,7 @@ from ..model.parameters import check_positive
 from ..model.top_drive import TopDrive
 from .boundary_model import SAMPLE_NOT_COMPUTED, Provenance
 from .periodic.speed_limits import SpeedWindow, speed_stick_slip_windows
+from .progress import ProgressCallback
 from .speed_boundary_model import SpeedBoundaries, SpeedWindowSamples
 
 RAD_S_PER_RPM = 2.0 * math.pi / 60.0
@@ -96,10 +96,11 @@ def compute_speed_boundaries(
     plane: SpeedMapRange,
     *,
     with_stick_slip: bool = True,
-    progress: Callable[[str], None] | None = None,
+    progress: ProgressCallback | None = None,
     command: str = "",
 ) -> SpeedBoundaries:
-    """The closed-loop map of ``rig`` under ``top_drive`` over ``plane``.
+    """The closed-loop map of ``rig`` under ``top_drive`` over ``plane`` (``progress``
+    counts the setpoints whose stick-slip window is done).
 
     Ctrl-C stops the stick-slip windows and keeps those computed: the others get status
     ``not_computed`` and the provenance says ``interrupted``.

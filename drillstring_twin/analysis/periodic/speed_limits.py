@@ -61,6 +61,7 @@ from ..continuation import (
     continuation,
     count_unstable,
 )
+from ..progress import ProgressCallback
 from .branches import orbit_continuation_options, simulation_seed
 from .limits import _extrapolate, _interrupted
 from .segments import MotorSaturationError, OrbitOptions
@@ -523,17 +524,20 @@ def speed_stick_slip_windows(
     bounds: tuple[float, float] | Callable[[float], tuple[float, float]],
     *,
     orbit_options: OrbitOptions | None = None,
-    progress: Progress | None = None,
+    progress: ProgressCallback | None = None,
 ) -> list[SpeedWindow]:
     """:func:`speed_stick_slip_window` at each of ``setpoints`` (in the order given), each
     started from the previous setpoint's cycle just above the lower end extrapolated from the
     previous two, cold when that fails. ``bounds`` is one interval or a function of the
-    setpoint. Ctrl-C returns the windows computed so far (a shorter list)."""
+    setpoint. Ctrl-C returns the windows computed so far (a shorter list). ``progress``
+    counts the setpoints done."""
     _check_system(system)
     checked = [_check_setpoint(s) for s in setpoints]
     results: list[SpeedWindow] = []
     ends: list[tuple[float, float]] = []
     previous: _Cycle | None = None
+    if progress is not None:
+        progress(0, len(checked), "")
     try:
         for setpoint in checked:
             window = _check_bounds(bounds(setpoint) if callable(bounds) else bounds)
@@ -557,7 +561,10 @@ def speed_stick_slip_windows(
             results.append(result.window)
             if progress is not None:
                 w = result.window
-                progress(f"setpoint {setpoint:g} ({how}): {w.status}, F2 {w.f2}, top {w.top}")
+                progress(
+                    len(results), len(checked),
+                    f"setpoint {setpoint:g} ({how}): {w.status}, F2 {w.f2}, top {w.top}",
+                )
     except KeyboardInterrupt:
         pass
     return results
