@@ -34,8 +34,9 @@ BAR_FORMAT = "{l_bar}{bar}| {n_fmt}/{total_fmt} {unit} [{elapsed}<{remaining}{po
 LINE_FORMAT = "{desc}: {n_fmt}/{total_fmt} {unit} ({percentage:.0f} %), {elapsed_s:.0f} s"
 NOTE_REFRESH = 0.5
 """Seconds between two redraws of the bar for a new note alone."""
-NOTE_WIDTH = 40
-"""Characters of the note shown after the bar (tqdm would shrink the bar for a longer one)."""
+NOTE_SHARE = 3
+"""The note after the bar takes at most a third of the terminal's width (tqdm would shrink
+the bar to nothing for a longer one)."""
 
 
 FALLBACK_SIZE = (80, 24)
@@ -116,12 +117,15 @@ class ProgressDisplay:
         bar = self._bar
         if total != bar.total:
             bar.total = total
-        short = note if len(note) <= NOTE_WIDTH else note[: NOTE_WIDTH - 3] + "..."
+        width = (bar.ncols or FALLBACK_SIZE[0]) // NOTE_SHARE
+        short = note if len(note) <= width else note[: width - 3] + "..."
         bar.set_postfix_str(short, refresh=False)
         if done != bar.n:
             bar.update(done - bar.n)  # tqdm redraws at most every mininterval
         elif now - self._last_refresh >= NOTE_REFRESH:
             bar.refresh()
+        else:
+            return
         self._last_refresh = now
 
     def _line_due(self, done: int, total: int, now: float) -> bool:

@@ -109,7 +109,7 @@ def test_interrupt_keeps_the_chunks_already_done() -> None:
 
     def progress(done: int, total: int, message: str) -> None:
         calls.append(done)
-        if len(calls) == 2:
+        if len(calls) == 3:  # (0, total) at the start, then after each chunk
             raise KeyboardInterrupt
 
     result = compute_basins(N1, FIG3, grid, BasinSettings(chunk_size=15), progress=progress)
@@ -215,7 +215,8 @@ def test_interrupted_boundaries_keep_the_samples_done(tmp_path: Path) -> None:
     from drillstring_twin.analysis.boundary_file import read_boundaries, write_boundaries
 
     def stop(done: int, total: int, message: str) -> None:
-        raise KeyboardInterrupt
+        if done:  # after (0, total) at the start, the first sample
+            raise KeyboardInterrupt
 
     options = BoundaryOptions(stick_slip_samples=3, samples_per_task=1)
     partial = compute_boundaries(

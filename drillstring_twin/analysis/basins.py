@@ -379,9 +379,9 @@ def compute_basins(
     interrupted = False
     done = 0
     integrated = 0.0
-    if progress is not None:
-        progress(0, flat.size, f"{len(tasks)} chunks on {plan.describe()}")
     try:
+        if progress is not None:
+            progress(0, flat.size, f"{len(tasks)} chunks on {plan.describe()}")
         for index, (codes, units) in run_tasks(basin_chunk, tasks, plan):
             flat[index * size : index * size + codes.size] = codes
             done += codes.size

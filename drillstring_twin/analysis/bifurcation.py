@@ -204,8 +204,8 @@ def bifurcation_diagram(
     path = CommandPath(vary, fixed)
     window = check_bounds(bounds)
     diagram = BifurcationDiagram(system.params.n_pipes, vary, path.fixed, window)
-    stages = Stages(progress, DIAGRAM_STAGES)
     try:
+        stages = Stages(progress, DIAGRAM_STAGES)
         _equilibria(system, path, window, diagram)
         stages.finish("equilibria")
         marks = {p.type: p.value for p in diagram.points}

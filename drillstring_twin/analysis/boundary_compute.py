@@ -174,9 +174,9 @@ def _run_stick_slip(
     """Run the tasks; a ``KeyboardInterrupt`` keeps the outcomes received so far."""
     run = _StickSlipRun({}, False, 0.0)
     started = time.perf_counter()
-    if progress is not None:
-        progress(0, total, f"{len(tasks)} tasks on {plan.describe()}")
     try:
+        if progress is not None:
+            progress(0, total, f"{len(tasks)} tasks on {plan.describe()}")
         for index, (rows, stopped) in run_tasks(stick_slip_samples, tasks, plan):
             task = tasks[index]
             for row in rows:

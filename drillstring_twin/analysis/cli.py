@@ -216,7 +216,7 @@ def _run_reproduce(args: argparse.Namespace) -> int:
             system = DrillString(ModelParameters(n_pipes=case.n_pipes))
             diagram = bifurcation_diagram(
                 system, case.vary, case.fixed, case.bounds,
-                progress=part_of(display, part, len(cases)),
+                progress=part_of(display, part, len(cases), case.figure),
             )
             with display.paused():  # the table above the bar
                 passed = _print_case(case, diagram, time.perf_counter() - start)

@@ -20,13 +20,16 @@ ProgressCallback = Callable[[int, int, str], None]
 what was done last (it may change while ``done`` stays)."""
 
 
-def part_of(progress: ProgressCallback, part: int, parts: int) -> ProgressCallback:
+def part_of(
+    progress: ProgressCallback, part: int, parts: int, label: str = ""
+) -> ProgressCallback:
     """The callback for run ``part`` (from 0) of ``parts`` runs of equal size, reporting
     into ``progress`` as one run of ``parts`` times the units (e.g. the diagrams of
-    ``reproduce``)."""
+    ``reproduce``), its notes after ``label``."""
 
     def report(done: int, total: int, note: str) -> None:
-        progress(part * total + done, parts * total, note)
+        text = f"{label}: {note}" if label and note else label or note
+        progress(part * total + done, parts * total, text)
 
     return report
 

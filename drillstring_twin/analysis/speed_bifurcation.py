@@ -160,8 +160,8 @@ def speed_bifurcation_diagram(
         system.params.n_pipes, path.vary, path.fixed, window, scale=scale,
         controller=loop.controller, rig=rig,
     )
-    stages = Stages(progress, SPEED_DIAGRAM_STAGES)
     try:
+        stages = Stages(progress, SPEED_DIAGRAM_STAGES)
         unheld = _held_equilibria(system, path, window, diagram)
         stages.finish("held equilibria")
         candidates = _simulation_candidates(window, unheld)

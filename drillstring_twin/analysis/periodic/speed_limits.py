@@ -536,9 +536,9 @@ def speed_stick_slip_windows(
     results: list[SpeedWindow] = []
     ends: list[tuple[float, float]] = []
     previous: _Cycle | None = None
-    if progress is not None:
-        progress(0, len(checked), "")
     try:
+        if progress is not None:
+            progress(0, len(checked), "")
         for setpoint in checked:
             window = _check_bounds(bounds(setpoint) if callable(bounds) else bounds)
             path = SpeedPath("eps", setpoint)
