@@ -31,6 +31,7 @@ LINE_INTERVAL = 5.0
 LINE_STEP_PERCENT = 10.0
 """A plain line is printed whenever another this many percent are done."""
 BAR_FORMAT = "{l_bar}{bar}| {n_fmt}/{total_fmt} {unit} [{elapsed}<{remaining}{postfix}]"
+BAR_FORMAT_NO_ESTIMATE = "{l_bar}{bar}| {n_fmt}/{total_fmt} {unit} [{elapsed}{postfix}]"
 LINE_FORMAT = "{desc}: {n_fmt}/{total_fmt} {unit} ({percentage:.0f} %), {elapsed_s:.0f} s"
 NOTE_REFRESH = 0.5
 """Seconds between two redraws of the bar for a new note alone."""
@@ -67,7 +68,8 @@ class ProgressDisplay:
     The bar or the lines start at the first call, so a command that reports nothing shows
     nothing; with ``enabled=False`` (``--quiet``) nothing is ever shown. Use it as a context
     manager: leaving closes the bar, or prints the last state if no line showed it yet
-    (an interrupted run says where it stopped). ``clock`` is for tests.
+    (an interrupted run says where it stopped). ``estimate=False`` leaves out the time
+    left, for units of unequal size (a diagram's stages). ``clock`` is for tests.
     """
 
     def __init__(
@@ -76,12 +78,14 @@ class ProgressDisplay:
         unit: str,
         *,
         enabled: bool = True,
+        estimate: bool = True,
         stream: TextIO | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.command = command
         self.unit = unit
         self.enabled = enabled
+        self.estimate = estimate
         self.stream = stream if stream is not None else sys.stderr
         self._clock = clock
         self._started: float | None = None
@@ -104,7 +108,8 @@ class ProgressDisplay:
                 columns, lines = (None, None) if sized else FALLBACK_SIZE
                 self._bar = tqdm(
                     total=total, desc=self.command, unit=self.unit, file=self.stream,
-                    bar_format=BAR_FORMAT, leave=True, mininterval=0.5,
+                    bar_format=BAR_FORMAT if self.estimate else BAR_FORMAT_NO_ESTIMATE,
+                    leave=True, mininterval=0.5,
                     dynamic_ncols=sized, ncols=columns, nrows=lines,
                 )
         self._state = (done, total, note)
@@ -144,7 +149,7 @@ class ProgressDisplay:
         """The plain line of the last state reported, as of ``now`` on the clock."""
         done, total, note = self._state
         elapsed = now - (self._started if self._started is not None else now)
-        running = 0 < done < total
+        running = self.estimate and 0 < done < total
         text: str = tqdm.format_meter(
             done, total, elapsed, prefix=self.command, unit=self.unit,
             bar_format=LINE_FORMAT + (", {remaining} left" if running else ""),

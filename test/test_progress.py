@@ -133,11 +133,13 @@ def test_lines_come_every_ten_percent_and_the_last_always() -> None:
 
 def test_lines_come_every_few_seconds_between_steps() -> None:
     stream, clock = io.StringIO(), FakeClock()
-    display = ProgressDisplay("bifurcation", "stages", stream=stream, clock=clock)
+    display = ProgressDisplay("bifurcation", "stages", estimate=False, stream=stream, clock=clock)
     display(0, 3, "")
     for step in range(8):  # notes while the stage does not change
         clock.now += LINE_INTERVAL / 2
         display(0, 3, f"torsional: step {step}")
+    clock.now += 1.0
+    display(1, 3, "torsional oscillations")  # stages differ in size: no time left shown
     lines = stream.getvalue().splitlines()
     assert lines == [
         "bifurcation: 0/3 stages (0 %), 0 s",
@@ -145,6 +147,7 @@ def test_lines_come_every_few_seconds_between_steps() -> None:
         "bifurcation: 0/3 stages (0 %), 10 s; torsional: step 3",
         "bifurcation: 0/3 stages (0 %), 15 s; torsional: step 5",
         "bifurcation: 0/3 stages (0 %), 20 s; torsional: step 7",
+        "bifurcation: 1/3 stages (33 %), 21 s; torsional oscillations",
     ]
 
 

@@ -122,7 +122,7 @@ def _speed_diagram(
 
 def _display(command: str, quiet: bool) -> ProgressDisplay:
     """The progress of ``command`` over the diagrams' stages (none with ``--quiet``)."""
-    return ProgressDisplay(command, "stages", enabled=not quiet)
+    return ProgressDisplay(command, "stages", enabled=not quiet, estimate=False)
 
 
 def _check_drive_flags(args: argparse.Namespace) -> None:
