@@ -2,7 +2,7 @@
 
 Runtime dependencies are deliberately not listed in ``install_requires``: on a ROS 2
 install they come from rosdep (package.xml), on a machine without ROS from the pinned
-files in ``requirements/``. The exception is tqdm (pure Python, pinned in all three).
+files in ``requirements/``.
 """
 
 import os
@@ -52,9 +52,7 @@ setup(
     python_requires=">=3.11",
     packages=find_packages(exclude=["test", "test.*"]),
     data_files=[(target, files) for target, files in _data_files if files],
-    # tqdm: the progress bars of the long commands (drillstring_twin.progress_bar); same pin
-    # as requirements/python.txt, rosdep key python3-tqdm in package.xml
-    install_requires=["setuptools", "tqdm==4.70.1"],
+    install_requires=["setuptools"],
     # analysis sweeps on a Dask cluster (drillstring_twin.analysis.parallel)
     extras_require={"dask": ["dask[distributed]==2026.11.0"]},
     zip_safe=True,
