@@ -10,9 +10,11 @@ setpoint in rad/s in the speed plane (x = setpoint in rpm, y = WOB in kN, as
 nondimensional values become SI with the model's :class:`~.model.SIScale`.
 
 A point outside the plotted area is not drawn, and never moved onto the map: the current
-or recommended point off the map shows as an arrow on the edge nearest to it, pointing
-towards it, with the words "off the map"; the trail is drawn as it is, cut at the edge
-of the plotted area. A coordinate that is NaN or infinite is refused (ValueError).
+point off the map shows as an arrow on the edge point nearest to it, pointing at it, with
+the words "operating point: off the map"; the recommended point off the map as an arrow
+where the line from the current point to it leaves the map ("recommended: off the map").
+The trail is drawn as it is, cut at the edge of the plotted area. A coordinate that is NaN
+or infinite is refused (ValueError).
 """
 
 from __future__ import annotations
@@ -270,18 +272,22 @@ class RegionMap:
 
     def _off_map(self, draw: ImageDraw.ImageDraw, where: tuple[float, float],
                  origin: tuple[float, float] | None, colour: RGB, text: str) -> None:
-        """An arrow where the line from ``origin`` (default: the centre of the plotted area)
-        to ``where`` (outside it) leaves the area, pointing at ``where``, and ``text``."""
+        """An arrow on the edge of the plotted area, pointing at ``where`` (outside it):
+        where the line from ``origin`` to ``where`` leaves the area, or without an origin
+        the edge point nearest to ``where``; and ``text`` beside it."""
         left, top, right, bottom = self._area.box
         width, height = right - left - 1, bottom - top - 1
-        start = (width / 2, height / 2) if origin is None else origin
-        dx, dy = where[0] - start[0], where[1] - start[1]
-        reach = min((limit - a) / d for a, d, limit in (
-            (start[0], dx, width if dx > 0 else 0.0), (start[1], dy, height if dy > 0 else 0.0),
-        ) if d != 0.0)
-        tip = (start[0] + reach * dx, start[1] + reach * dy)
-        length = math.hypot(dx, dy)
-        ux, uy = dx / length, dy / length
+        if origin is None:
+            tip = (min(max(where[0], 0.0), width), min(max(where[1], 0.0), height))
+        else:
+            dx, dy = where[0] - origin[0], where[1] - origin[1]
+            reach = min((limit - a) / d for a, d, limit in (
+                (origin[0], dx, width if dx > 0 else 0.0),
+                (origin[1], dy, height if dy > 0 else 0.0),
+            ) if d != 0.0)
+            tip = (origin[0] + reach * dx, origin[1] + reach * dy)
+        length = math.hypot(where[0] - tip[0], where[1] - tip[1])
+        ux, uy = (where[0] - tip[0]) / length, (where[1] - tip[1]) / length
         size = 2.5 * self._radius
         base = (tip[0] - size * ux, tip[1] - size * uy)
         wing = (-uy * 0.6 * size, ux * 0.6 * size)
