@@ -28,7 +28,7 @@ PROGRAM = "drillstring-twin"
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
-    from . import bag_cli, cli_controllers, cli_simulate
+    from . import bag_cli, cli_controllers, cli_map, cli_simulate
     from .analysis import cli as analysis_cli
     from .analysis import cli_regions
 
@@ -44,6 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
     analysis_cli.register_cli(commands, EXIT_CODES_HELP)  # bifurcation, reproduce
     cli_regions.register_cli(commands, EXIT_CODES_HELP)  # boundaries, region, basins
     bag_cli.register_cli(commands)  # bag info|plot|repair|replay
+    cli_map.register_cli(commands, EXIT_CODES_HELP)  # map
     return parser
 
 

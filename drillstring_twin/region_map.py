@@ -209,25 +209,29 @@ class RegionMap:
 
     def frame(self, trail: Sequence[tuple[float, float]] = (),
               current: tuple[float, float] | None = None,
-              recommended: tuple[float, float] | None = None) -> NDArray[np.uint8]:
+              recommended: tuple[float, float] | None = None, *,
+              start: tuple[float, float] | None = None) -> NDArray[np.uint8]:
         """H x W x 3 RGB picture: the background, the trail as a line (older parts fainter),
         the current operating point as a filled disc, the recommended point as a star with
-        a thin line from current to recommended (module docstring: points off the map)."""
-        return np.asarray(self._draw(trail, current, recommended).convert("RGB"))
+        a thin line from current to recommended, and ``start`` (a recorded run's first
+        point) as a hollow square marked "start" (module docstring: points off the map)."""
+        return np.asarray(self._draw(trail, current, recommended, start).convert("RGB"))
 
     def png(self, trail: Sequence[tuple[float, float]] = (),
             current: tuple[float, float] | None = None,
-            recommended: tuple[float, float] | None = None) -> bytes:
+            recommended: tuple[float, float] | None = None, *,
+            start: tuple[float, float] | None = None) -> bytes:
         """frame() encoded as PNG (Pillow; a palette PNG, 8 bits per pixel)."""
         stream = io.BytesIO()
-        self._draw(trail, current, recommended).save(stream, format="PNG", compress_level=1)
+        self._draw(trail, current, recommended, start).save(stream, format="PNG",
+                                                            compress_level=1)
         return stream.getvalue()
 
     def _local(self, point: Point) -> tuple[float, float]:
         return self._area.pixel(*self._to_axes(point))
 
-    def _draw(self, trail: Sequence[Point], current: Point | None,
-              recommended: Point | None) -> Image.Image:
+    def _draw(self, trail: Sequence[Point], current: Point | None, recommended: Point | None,
+              start: Point | None) -> Image.Image:
         """The frame as a palette image: overlays drawn on the plotted area alone, so that
         Pillow cuts them at its edge."""
         image = self._image.copy()
@@ -236,6 +240,8 @@ class RegionMap:
         draw = ImageDraw.Draw(plot)
         path = [self._local(_check_point("trail point", p)) for p in trail]
         self._draw_trail(draw, path)
+        if start is not None:
+            self._draw_start(draw, self._local(_check_point("start", start)))
         here = None if current is None else self._local(_check_point("current point", current))
         goal = None if recommended is None else self._local(
             _check_point("recommended point", recommended))
@@ -269,6 +275,16 @@ class RegionMap:
             shade = TRAIL_SHADES - pieces + k  # the newest piece in the full colour
             draw.line(path[edges[k]:edges[k + 1] + 1], fill=PALETTE_SIZE - len(INKS) + shade,
                       width=3, joint="curve")
+
+    def _draw_start(self, draw: ImageDraw.ImageDraw, where: tuple[float, float]) -> None:
+        if not self._area.inside(*where):
+            self._off_map(draw, where, None, OUTLINE_COLOUR, "start: off the map")
+            return
+        r = self._radius + 1
+        draw.rectangle([where[0] - r, where[1] - r, where[0] + r, where[1] + r],
+                       outline=self._ink[OUTLINE_COLOUR], width=2)
+        draw.text((where[0] + r + 3, where[1] - r - self._font_size), "start",
+                  fill=self._ink[OUTLINE_COLOUR], font=self._font)
 
     def _off_map(self, draw: ImageDraw.ImageDraw, where: tuple[float, float],
                  origin: tuple[float, float] | None, colour: RGB, text: str) -> None:
