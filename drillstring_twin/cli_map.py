@@ -218,6 +218,8 @@ def _speed_twin(args: argparse.Namespace, run: RunPath | None) -> Any:
         check(args.n is None and args.controller is None and not args.gain, "--rig",
               "required with --n, --controller or --gain (the bag's twin is used without)")
         return speed_twin(run.published)
+    if args.n is None and run is not None and run.n_pipes is not None:
+        args = argparse.Namespace(**{**vars(args), "n": run.n_pipes})  # the bag's string
     rig = speed_rig(args)
     top_drive = speed_top_drive(rig, args.controller or "stiff_pi", args.gain)
     return SpeedTwin(rig.name, rig.model_parameters(), rig.si_scale(), top_drive)
@@ -226,13 +228,17 @@ def _speed_twin(args: argparse.Namespace, run: RunPath | None) -> Any:
 def _speed_map(args: argparse.Namespace, run: RunPath | None, size: tuple[int, int]) -> Any:
     """The closed-loop plane's RegionMap of the twin of :func:`_speed_twin`."""
     from .analysis.speed_advice import SpeedBoundaryLibrary
+    from .analysis.speed_boundary_compute import speed_boundary_path
     from .region_map import RegionMap
 
     for flag, value in (("--wob-range-n", args.wob_range_n),
                         ("--torque-range-nm", args.torque_range_nm)):
         check(value is None, flag, "only with --drive torque (the speed map's own ranges)")
     twin = _speed_twin(args, run)
-    selection = SpeedBoundaryLibrary(args.boundaries).select(twin)
+    path = Path(args.boundaries)
+    named = speed_boundary_path(path, twin.rig_name, twin.params.n_pipes,
+                                twin.top_drive.controller)
+    selection = SpeedBoundaryLibrary(named if named.is_file() else path).select(twin)
     return RegionMap.for_speed(selection.boundaries, size=size, note="; ".join(
         _bag_notes(args, run)))
 
