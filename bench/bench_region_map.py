@@ -4,8 +4,9 @@ For the torque plane of n = 10 (the shipped boundary file) and the speed plane o
 paper string's soft_torque map, at each size: the background (matplotlib, once per map),
 then ``frame()`` and ``png()`` with a trail of ``--trail`` points, the current and the
 recommended point, over ``--frames`` frames whose points move. Printed: ms per background,
-p50 and max ms per frame() and per png(), and the ratios png()/frame() and
-background/png() (how many frames one background costs).
+p50 and max ms per frame() and per png(), the ratios png()/frame() and background/png()
+(how many frames one background costs), and png() against the baseline of encoding the
+same frame as an RGB PNG with Pillow (what the palette frame saves).
 
 Target: well below 20 ms per png() at 800 x 600 (the live view redraws a few times a second).
 
@@ -15,10 +16,12 @@ Target: well below 20 ms per png() at 800 x 600 (the live view redraws a few tim
 from __future__ import annotations
 
 import argparse
+import io
 import time
 from collections.abc import Callable
 
 import numpy as np
+from PIL import Image
 
 from drillstring_twin.analysis.advice import BoundaryLibrary
 from drillstring_twin.analysis.speed_advice import SpeedBoundaryLibrary
@@ -60,17 +63,21 @@ def _bench(plane: str, size: tuple[int, int], frames: int, trail: int) -> None:
     background_ms = 1e3 * (time.perf_counter() - started)
     path = _path(plane, frames, trail)
     recommended = (40e3, 8500.0) if plane == "torque" else (20e3, 4.5)
-    frame_ms, png_ms = [], []
+    frame_ms, png_ms, rgb_ms = [], [], []
     for k in range(frames):
         points = path[k:k + trail]
         frame_ms.append(_timed(lambda p=points: region_map.frame(p, p[-1], recommended)))
         png_ms.append(_timed(lambda p=points: region_map.png(p, p[-1], recommended)))
+        picture = Image.fromarray(region_map.frame(points, points[-1], recommended))
+        rgb_ms.append(_timed(lambda i=picture: i.save(io.BytesIO(), "PNG", compress_level=1)))
     frame_p50, png_p50 = float(np.median(frame_ms)), float(np.median(png_ms))
+    rgb_p50 = float(np.median(rgb_ms))
     print(
         f"{plane:<6} {size[0]}x{size[1]}: background {background_ms:7.0f} ms | frame() p50 "
         f"{frame_p50:5.2f} max {max(frame_ms):5.2f} ms | png() p50 {png_p50:5.2f} max "
         f"{max(png_ms):5.2f} ms | png/frame {png_p50 / frame_p50:4.2f} | background/png "
-        f"{background_ms / png_p50:5.0f}"
+        f"{background_ms / png_p50:5.0f} | RGB PNG {rgb_p50:5.2f} ms, png/RGB "
+        f"{png_p50 / rgb_p50:4.2f}"
     )
 
 

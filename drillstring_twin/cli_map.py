@@ -26,7 +26,7 @@ import argparse
 import math
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -121,7 +121,7 @@ def _path(events: list[tuple[int, int, float]], start: tuple[int, dict[str, floa
 
 def read_run_path(path: Path, namespace: str | None = None) -> RunPath:
     """The run's path through its command plane; BagInputError if there is none."""
-    from .analysis.twin_inputs import model_values
+    from .analysis.twin_inputs import RIG_FIELD, TOP_DRIVE_LIMITS, TOP_DRIVE_PREFIX
     from .bags.metadata import BagError
     from .bags.reading import (
         SURFACE_SPEED_COMMAND,
@@ -134,9 +134,10 @@ def read_run_path(path: Path, namespace: str | None = None) -> RunPath:
     from .model import ModelParameters, SIScale
     from .model.top_drive import GAIN_NAMES
 
-    twin_keys = {*model_values(ModelParameters(), SIScale()), "n_pipes", "drive_mode", "rig",
-                 *(f"top_drive_{name}" for name in
-                   (*GAIN_NAMES, "controller", "max_torque_nm", "speed_ramp_rad_s2"))}
+    twin_keys = {  # what the simulator's model parameters status publishes (speed_twin)
+        *(f.name for group in (ModelParameters, SIScale) for f in fields(group)), RIG_FIELD,
+        *(TOP_DRIVE_PREFIX + name for name in (*GAIN_NAMES, "controller", *TOP_DRIVE_LIMITS)),
+    }
     try:
         with open_bag(path) as reader:
             speed = read_scalar(reader, path, SURFACE_SPEED_COMMAND, namespace)
@@ -194,11 +195,11 @@ def _torque_map(args: argparse.Namespace, run: RunPath | None, size: tuple[int, 
     notes = [] if interpolation is None else [
         f"interpolated between n = {interpolation.from_pipes[0]} and "
         f"{interpolation.from_pipes[1]}"]
-    if run is not None and run.published:
-        published = {k: v for k, v in run.published.items() if k in model_values(
-            boundaries.params, boundaries.si_scale) or k == "drive_mode"}
-        found = check_twin_model(published, "the bag's /diagnostics", {
-            "boundary files": model_values(boundaries.params, boundaries.si_scale)})
+    reference = model_values(boundaries.params, boundaries.si_scale)
+    published = {k: v for k, v in (run.published if run else {}).items() if k in reference}
+    if published:  # the bag holds the simulator's model parameters status
+        found = check_twin_model(published, "the bag's /diagnostics",
+                                 {"boundary files": reference})
         if found.differences:
             _warn(f"warning: the bag's twin differs from the boundary files: {found.summary()}")
     ranges = {name: check_increasing(flag, value) for name, flag, value in (
@@ -212,12 +213,18 @@ def _speed_twin(args: argparse.Namespace, run: RunPath | None) -> Any:
     """The speed-driven twin whose map is drawn: ``--rig`` (``--n``, ``--controller``,
     ``--gain``), else the bag's."""
     from .analysis.cli_speed_regions import speed_rig, speed_top_drive
-    from .analysis.twin_inputs import SpeedTwin, speed_twin
+    from .analysis.twin_inputs import RIG_FIELD, SpeedTwin, speed_twin
+    from .model import ParameterError
 
-    if args.rig is None and run is not None and run.published:
+    if args.rig is None and run is not None and RIG_FIELD in run.published:
         check(args.n is None and args.controller is None and not args.gain, "--rig",
               "required with --n, --controller or --gain (the bag's twin is used without)")
-        return speed_twin(run.published)
+        try:
+            return speed_twin(run.published)
+        except ParameterError as error:
+            raise ArgumentRangeError(
+                f"argument --rig: required, the bag's /diagnostics does not give its twin: "
+                f"{error}") from None
     if args.n is None and run is not None and run.n_pipes is not None:
         args = argparse.Namespace(**{**vars(args), "n": run.n_pipes})  # the bag's string
     rig = speed_rig(args)

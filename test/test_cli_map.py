@@ -4,6 +4,7 @@ its one-line errors (exit code 2) for bad arguments and bad bags."""
 from __future__ import annotations
 
 import math
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +19,8 @@ from test_bags import topic  # the bag tests' topic with the recorder's reliable
 from drillstring_twin.bags import BagWriter
 from drillstring_twin.cli import main
 from drillstring_twin.cli_map import BagInputError, read_run_path
-from drillstring_twin.model import disk_names
+from drillstring_twin.cli_simulate import rig_argument
+from drillstring_twin.model import ModelParameters, SIScale, disk_names, override_rig
 from drillstring_twin.region_map import CURRENT_COLOUR
 
 T0 = 1_700_000_000_000_000_000
@@ -30,18 +32,36 @@ def float64(value: float) -> bytes:
     return bytes(serialize_message(Float64(data=value)))
 
 
-def regime_status(wob_n: float, torque_nm: float) -> bytes:
-    status = DiagnosticStatus(name="drillstring_simulator: regime", values=[
-        KeyValue(key="wob_n", value=f"{wob_n:.9g}"),
-        KeyValue(key="surface_torque_nm", value=f"{torque_nm:.9g}"),
-    ])
-    return bytes(serialize_message(DiagnosticArray(status=[status])))
+def diagnostics(start: tuple[float, float] | None, model: dict[str, object]) -> bytes:
+    """The simulator's regime status (the operating point) and model parameters status."""
+    statuses = [DiagnosticStatus(name="drillstring_simulator: model parameters", values=[
+        KeyValue(key=key, value=repr(value)) for key, value in model.items()])]
+    if start is not None:
+        statuses.append(DiagnosticStatus(name="drillstring_simulator: regime", values=[
+            KeyValue(key="wob_n", value=f"{start[0]:.9g}"),
+            KeyValue(key="surface_torque_nm", value=f"{start[1]:.9g}"),
+        ]))
+    return bytes(serialize_message(DiagnosticArray(status=statuses)))
+
+
+def speed_twin_status(rig_name: str, pipes: int) -> dict[str, object]:
+    """What a speed-driven simulator of a shipped rig publishes as its model (stiff PI)."""
+    rig = override_rig(rig_argument(rig_name), {"pipe_elements": pipes})
+    top_drive = rig.design_top_drive("stiff_pi")
+    return {
+        **asdict(rig.model_parameters()), **asdict(rig.si_scale()), "drive_mode": "speed",
+        "rig": rig.name, "top_drive_controller": top_drive.controller,
+        **{f"top_drive_{k}": v for k, v in asdict(top_drive.gains).items()},
+        "top_drive_max_torque_nm": top_drive.max_torque_nm,
+        "top_drive_speed_ramp_rad_s2": top_drive.speed_ramp_rad_s2,
+    }
 
 
 def write_bag(path: Path, commands: dict[str, list[tuple[float, float]]], pipes: int = 10,
-              start: tuple[float, float] | None = (30e3, 3000.0)) -> None:
-    """joint_states (``pipes`` pipes), the first operating point on /diagnostics at 0.5 s
-    and ``commands``: topic -> [(seconds, value)]."""
+              start: tuple[float, float] | None = (30e3, 3000.0),
+              model: dict[str, object] | None = None) -> None:
+    """joint_states (``pipes`` pipes), /diagnostics at 0.5 s (the first operating point,
+    the ``model`` status if given) and ``commands``: topic -> [(seconds, value)]."""
     writer = BagWriter(path)
 
     def add(name: str, msgtype: str) -> int:
@@ -53,9 +73,9 @@ def write_bag(path: Path, commands: dict[str, list[tuple[float, float]]], pipes:
                        effort=[0.0] * len(names))
     for k in range(3):
         writer.write(joints, T0 + k * SECOND, T0 + k * SECOND, bytes(serialize_message(state)))
-    if start is not None:
-        diagnostics = add("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray")
-        writer.write(diagnostics, T0 + SECOND // 2, T0, regime_status(*start))
+    if start is not None or model:
+        status = add("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray")
+        writer.write(status, T0 + SECOND // 2, T0, diagnostics(start, model or {}))
     for name, samples in commands.items():
         handle = add(name, "std_msgs/msg/Float64")
         for seconds, value in samples:
@@ -193,3 +213,27 @@ def test_a_speed_driven_bag_is_drawn_on_the_speed_plane(
     assert code == 0, err
     assert "n = 10 pipes, paper, speed drive (stiff_pi)" in err  # the bag's pipe count
     assert Image.open(out).size == (400, 300)
+
+
+def test_a_speed_driven_bag_brings_its_twin(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> (
+    None
+):
+    bag = tmp_path / "speed"
+    write_bag(bag, {"/cmd/wob": [(1.0, 20e3)], "/cmd/surface_speed": [(1.0, 2.0)]}, pipes=1,
+              start=None, model=speed_twin_status("paper", 1))
+    code, err = run(capsys, "--bag", str(bag), "--png", str(tmp_path / "m.png"), "--size", *SIZE)
+    assert code == 0, err
+    assert "n = 1 pipes, paper, speed drive (stiff_pi)" in err
+
+
+def test_a_bag_of_another_model_warns(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bag = tmp_path / "other"
+    model = {**asdict(ModelParameters(n_pipes=10)), **asdict(SIScale()), "mu_cb": 0.44}
+    write_bag(bag, COMMANDS, model=model)
+    code, err = run(capsys, "--bag", str(bag), "--png", str(tmp_path / "m.png"), "--size", *SIZE)
+    assert code == 0, err
+    assert "the bag's twin differs from the boundary files" in err and "mu_cb" in err
+    write_bag(tmp_path / "same", COMMANDS, model={**model, "mu_cb": ModelParameters().mu_cb})
+    code, err = run(capsys, "--bag", str(tmp_path / "same"), "--png", str(tmp_path / "m.png"),
+                    "--size", *SIZE)
+    assert code == 0 and "differs" not in err
