@@ -185,6 +185,9 @@ def _torque_map(args: argparse.Namespace, run: RunPath | None, size: tuple[int, 
     from .model import ModelParameters
     from .region_map import RegionMap
 
+    for flag, value in (("--rig", args.rig), ("--controller", args.controller),
+                        ("--gain", args.gain)):
+        check(value is None, flag, "only with --drive speed")
     n: int | None = args.n if args.n is not None else (run.n_pipes if run is not None else None)
     if n is None:
         raise ArgumentRangeError("argument --n: " + (
@@ -294,7 +297,7 @@ def register_cli(subparsers: Any, epilog: str = "") -> None:
 
     parser = subparsers.add_parser(
         "map", help="the region map of a pipe count as a PNG, with a bag's path overlaid",
-        description=__doc__.split("\n\n")[0], epilog=epilog,
+        epilog=epilog,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--n", type=positive_int,

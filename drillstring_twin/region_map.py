@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import io
 import math
+import textwrap
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -63,7 +64,9 @@ INKS: tuple[RGB, ...] = (
 """The overlay's colours, the last entries of the frame's palette (the trail shades, oldest
 first, then one ink per constant above)."""
 PALETTE_SIZE = 256
-MIN_SIZE = (320, 240)
+MIN_SIZE = (640, 480)
+BASE_SIZE = (800, 600)
+"""The size the fonts are chosen for; they grow and shrink with the picture."""
 GRID_RESOLUTION = (300, 160)
 """Region grid points along each axis: torque plane (cheap, vectorised), speed plane."""
 DPI = 100
@@ -131,6 +134,7 @@ class RegionMap:
         self._to_axes = to_axes
         scale = min(self.width, self.height)
         self._radius = max(4, round(scale / 90))
+        self._line = max(3, round(scale / 160))  # the trail's width
         self._font_size = max(10, round(scale / 45))
         self._font = ImageFont.load_default(size=self._font_size)
         self._star = _star_offsets(1.6 * self._radius)
@@ -167,10 +171,9 @@ class RegionMap:
                       color=colour, linestyle=style, linewidth=1.6, label=name)
         missing = boundaries.missing_curves
         extra = f"stick-slip not assessed ({', '.join(missing)} missing)" if missing else ""
-        axes.set_xlabel("weight on bit (kN)")
-        axes.set_ylabel("surface torque (N m)")
         notes = "; ".join(t for t in (note, extra) if t)
-        background, area = _render(figure, axes, regions, title, notes)
+        background, area = _render(figure, axes, regions, (title, notes),
+                                   ("weight on bit (kN)", "surface torque (N m)"))
         return cls(background, area, title, lambda p: (p[0] / 1e3, p[1]))
 
     @classmethod
@@ -193,9 +196,8 @@ class RegionMap:
             shown = values * scale.wob_unit / 1e3
             if (np.isfinite(shown) & (shown >= kn[0]) & (shown <= kn[-1])).any():
                 axes.plot(rpm, shown, color=colour, linestyle=style, linewidth=1.5, label=name)
-        axes.set_xlabel("speed setpoint (rpm)")
-        axes.set_ylabel("weight on bit (kN)")
-        background, area = _render(figure, axes, regions, title, note)
+        background, area = _render(figure, axes, regions, (title, note),
+                                   ("speed setpoint (rpm)", "weight on bit (kN)"))
         return cls(background, area, title, lambda p: (p[1] * RPM_PER_RAD_S, p[0] / 1e3))
 
     # -- per frame ---------------------------------------------------------------------
@@ -274,7 +276,7 @@ class RegionMap:
         for k in range(pieces):
             shade = TRAIL_SHADES - pieces + k  # the newest piece in the full colour
             draw.line(path[edges[k]:edges[k + 1] + 1], fill=PALETTE_SIZE - len(INKS) + shade,
-                      width=3, joint="curve")
+                      width=self._line, joint="curve")
 
     def _draw_start(self, draw: ImageDraw.ImageDraw, where: tuple[float, float]) -> None:
         if not self._area.inside(*where):
@@ -398,31 +400,40 @@ def _shade(axes: Any, codes: NDArray[np.int64], extent: tuple[float, float, floa
             for code in sorted(set(codes.ravel().tolist()))]
 
 
-def _render(figure: Any, axes: Any, regions: list[Any], title: str, note: str) -> (
-    tuple[NDArray[np.uint8], _PlotArea]
-):
-    """The figure as an RGB array of its exact pixel size, with the legend (``regions``, the
-    curves, the overlay's markers) right of the axes, and where the axes are in it."""
+def _render(figure: Any, axes: Any, regions: list[Any], titles: tuple[str, str],
+            labels: tuple[str, str]) -> tuple[NDArray[np.uint8], _PlotArea]:
+    """The figure as an RGB array of its exact pixel size, with the title and the note
+    (``titles``), the axis ``labels``, the legend (``regions``, the curves, the overlay's
+    markers) right of the axes, and where the axes are in it."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.lines import Line2D
 
     def hex_colour(rgb: RGB) -> str:
         return "#" + "".join(f"{c:02x}" for c in rgb)
 
+    width_px, height_px = (v * DPI for v in figure.get_size_inches())
+    points = 10.0 * min(width_px / BASE_SIZE[0], height_px / BASE_SIZE[1])  # the font size
     overlays = [
-        Line2D([], [], color=hex_colour(CURRENT_COLOUR), linewidth=2,
+        Line2D([], [], color=hex_colour(CURRENT_COLOUR), linewidth=0.2 * points,
                label="path (older: fainter)"),
         Line2D([], [], color=hex_colour(CURRENT_COLOUR), marker="o", linestyle="",
-               markeredgecolor="white", markersize=8, label="operating point"),
+               markeredgecolor="white", markersize=0.8 * points, label="operating point"),
         Line2D([], [], color=hex_colour(RECOMMENDED_COLOUR), marker="*", linestyle="",
-               markeredgecolor="black", markersize=12, label="recommended"),
+               markeredgecolor="black", markersize=1.2 * points, label="recommended"),
     ]
     curves, _ = axes.get_legend_handles_labels()
-    axes.legend(handles=regions + curves + overlays, loc="upper left",
-                bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False, borderaxespad=0.0)
-    axes.set_title(title + (f"\n{note}" if note else ""), fontsize=10)
+    axes.legend(handles=regions + curves + overlays, loc="upper left", frameon=False,
+                bbox_to_anchor=(1.02, 1.0), fontsize=0.8 * points, borderaxespad=0.0)
+    title, note = titles
+    lines = textwrap.wrap(note, width=round(0.7 * width_px / (0.6 * points))) if note else []
+    figure.suptitle("\n".join([title, *lines]), fontsize=points, y=1.0 - 8.0 / height_px,
+                    verticalalignment="top")
+    axes.set_xlabel(labels[0], fontsize=points)
+    axes.set_ylabel(labels[1], fontsize=points)
+    axes.tick_params(labelsize=0.9 * points)
     axes.grid(True, color="#999999", linewidth=0.4, alpha=0.6)
-    figure.subplots_adjust(left=0.1, right=0.68, bottom=0.1, top=0.88 if note else 0.92)
+    figure.subplots_adjust(left=0.1, right=0.68, bottom=0.1,
+                           top=1.0 - (3.0 + 1.5 * len(lines)) * points / height_px)
     canvas: Any = FigureCanvasAgg(figure)
     canvas.draw()
     rgba = np.asarray(canvas.buffer_rgba())

@@ -25,7 +25,7 @@ from drillstring_twin.region_map import CURRENT_COLOUR
 
 T0 = 1_700_000_000_000_000_000
 SECOND = 1_000_000_000
-SIZE = ("400", "300")
+SIZE = ("640", "480")
 
 
 def float64(value: float) -> bytes:
@@ -132,7 +132,7 @@ def test_map_writes_a_png_of_the_size(tmp_path: Path, capsys: pytest.CaptureFixt
     out = tmp_path / "map.png"
     code, err = run(capsys, "--n", "10", "--png", str(out), "--size", *SIZE)
     assert code == 0, err
-    assert Image.open(out).size == (400, 300)
+    assert Image.open(out).size == (640, 480)
     assert "n = 10" in err
 
 
@@ -168,6 +168,10 @@ def test_another_pipe_count_than_the_bag_warns(
     (("--n", "10", "--wob-range-n", "50000", "20000"), "argument --wob-range-n"),
     (("--n", "10", "--size", "100", "80"), "size"),
     (("--n", "10", "--boundaries", "/no/such/dir"), "does not exist"),
+    (("--n", "10", "--controller", "z_torque"), "argument --controller: only with --drive speed"),
+    (("--drive", "speed", "--n", "10"), "argument --rig: required with --drive speed"),
+    (("--drive", "speed", "--rig", "paper", "--torque-range-nm", "1", "2"),
+     "argument --torque-range-nm: only with --drive torque"),
 ])
 def test_bad_arguments_are_one_line_errors(
     argv: tuple[str, ...], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
@@ -212,7 +216,7 @@ def test_a_speed_driven_bag_is_drawn_on_the_speed_plane(
                     "--size", *SIZE)
     assert code == 0, err
     assert "n = 10 pipes, paper, speed drive (stiff_pi)" in err  # the bag's pipe count
-    assert Image.open(out).size == (400, 300)
+    assert Image.open(out).size == (640, 480)
 
 
 def test_a_speed_driven_bag_brings_its_twin(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> (
