@@ -86,6 +86,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=200)
     parser.add_argument("--trail", type=int, default=300, help="trail points per frame")
     args = parser.parse_args()
+    _torque_map(SIZES[0])  # warm-up: matplotlib's import and font cache are not the map's cost
     for plane in ("torque", "speed"):
         for size in SIZES:
             _bench(plane, size, args.frames, args.trail)
