@@ -26,6 +26,7 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
 
   <!--
     Bag writing and reading use pure-Python libraries that rosdep does not cover;
@@ -33,9 +34,13 @@
       rosbags==0.11.9            writes rosbag2 directories with MCAP storage
       mcap==1.6.0                reads MCAP files
       mcap-ros2-support==0.6.0   decodes ros2msg-encoded MCAP messages
+    The live view's Foxglove WebSocket server, likewise (pin in requirements/python.txt):
+      foxglove-sdk==0.30.3
   -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-websockets</test_depend>
+  <test_depend>python3-protobuf</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -40,6 +40,7 @@ _data_files = [
     (os.path.join(SHARE, "config", "scenarios"), _files("config/scenarios/*.yaml")),
     (os.path.join(SHARE, "config", "rigs"), _files("config/rigs/*.yaml")),
     (os.path.join(SHARE, "config", "boundaries"), _files("config/boundaries/*")),
+    (os.path.join(SHARE, "config", "foxglove"), _files("config/foxglove/*.json")),
 ]
 
 setup(
@@ -63,6 +64,7 @@ setup(
             "simulator = drillstring_twin.nodes.simulator:main",
             "scenario = drillstring_twin.nodes.scenario:main",
             "advisor = drillstring_twin.nodes.advisor:main",
+            "live_view = drillstring_twin.nodes.live_view:main",
         ],
     },
 )

@@ -7,8 +7,9 @@
 - :class:`PipeCountTracker`: the pipe count from the joint names of successive samples,
   which does not flip-flop when two twins publish on one topic (names alternating
   between pipe counts), and the number of publishers.
-- :func:`published_drive_mode` and :func:`speed_twin`: a speed-driven twin's rig, string,
-  SI scale and top drive from the same status, which pick its closed-loop map.
+- :func:`published_drive_mode`, :func:`published_model` and :func:`speed_twin`: the twin's
+  drive, model and SI scale, and a speed-driven twin's rig and top drive, from the same
+  status, which pick its boundaries or its closed-loop map.
 """
 
 from __future__ import annotations
@@ -251,28 +252,39 @@ class SpeedTwin:
     top_drive: TopDrive
 
 
+def _published_number(published: Mapping[str, str], name: str) -> Any:
+    value = _literal(published, name)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(f"{name}: twin value {published[name]!r} is not a number")
+    return value
+
+
+def published_model(published: Mapping[str, str]) -> tuple[ModelParameters, SIScale]:
+    """The twin's model parameters and SI scale from its published status; ParameterError
+    naming the field that is missing or unusable."""
+    try:
+        params = ModelParameters(
+            **{f.name: _published_number(published, f.name) for f in fields(ModelParameters)}
+        )
+        scale = SIScale(**{f.name: _published_number(published, f.name) for f in fields(SIScale)})
+    except TypeError as error:
+        raise ParameterError(f"the twin's model parameters: {error}") from None
+    return params, scale
+
+
 def speed_twin(published: Mapping[str, str]) -> SpeedTwin:
     """A speed-driven twin's rig, model, scale and top drive from its published status;
     ParameterError naming the field that is missing or unusable."""
-
-    def number(name: str) -> Any:
-        value = _literal(published, name)
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ParameterError(f"{name}: twin value {published[name]!r} is not a number")
-        return value
-
     rig = _literal(published, RIG_FIELD)
     if not isinstance(rig, str):
         raise ParameterError(f"{RIG_FIELD}: twin value {published[RIG_FIELD]!r} is not a name")
-    try:
-        params = ModelParameters(**{f.name: number(f.name) for f in fields(ModelParameters)})
-        scale = SIScale(**{f.name: number(f.name) for f in fields(SIScale)})
-    except TypeError as error:
-        raise ParameterError(f"the twin's model parameters: {error}") from None
+    params, scale = published_model(published)
     try:
         controller = check_controller(_literal(published, TOP_DRIVE_PREFIX + "controller"))
-        gains = ControllerGains(**{n: number(TOP_DRIVE_PREFIX + n) for n in GAIN_NAMES})
-        limits = [number(TOP_DRIVE_PREFIX + n) for n in TOP_DRIVE_LIMITS]
+        gains = ControllerGains(
+            **{n: _published_number(published, TOP_DRIVE_PREFIX + n) for n in GAIN_NAMES}
+        )
+        limits = [_published_number(published, TOP_DRIVE_PREFIX + n) for n in TOP_DRIVE_LIMITS]
         top_drive = TopDrive(controller, gains, *limits)
     except ParameterError as error:
         raise ParameterError(f"the twin's top drive: {error}") from None

@@ -11,6 +11,9 @@ import math
 from dataclasses import dataclass, fields, replace
 from typing import Any
 
+RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
+"""Revolutions per minute in one rad/s: how drillers read speeds."""
+
 
 class ParameterError(ValueError):
     """A model parameter has the wrong type or lies outside its valid range."""

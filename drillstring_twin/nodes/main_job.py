@@ -136,18 +136,25 @@ def job_processes(
     summary_json: str,
     simulator_overrides: Sequence[str] = (),
     bag: Path | None = None,
+    live_view_port: int | None = None,
 ) -> list[JobProcess]:
     """The processes of the main job (add new nodes here). With ``bag``, a recorder records
     every topic of the twin there, and the scenario starts only once the recorder and the
-    advisor subscribe to the commands and the joint states."""
+    advisor subscribe to the commands and the joint states. With ``live_view_port``, the
+    live view serves the run to Foxglove on 127.0.0.1 at that port (the scenario does not
+    wait for it)."""
     simulator = simulator_arguments(profile, real_time_factor, simulator_overrides)
     advisor = advisor_arguments(profile, simulator_overrides, _advisor_summary(summary_json))
     recorders = [] if bag is None else [
         JobProcess("recorder", _module("recorder", *_parameter("output", str(bag))))
     ]
     listeners = 1 + len(recorders)  # the advisor and the recorder, besides the simulator
+    viewers = [] if live_view_port is None else [
+        JobProcess("live_view", _module("live_view", *_parameter("port", live_view_port)))
+    ]
     return [
         *recorders,
+        *viewers,
         JobProcess("simulator", _module("simulator", *simulator)),
         JobProcess("advisor", _module("advisor", *advisor)),  # prints what it said at exit
         JobProcess(
@@ -286,7 +293,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         "-p", "--sim-param", action="append", default=[], metavar="NAME:=VALUE",
         help="extra simulator parameter (repeatable), e.g. -p publish_rate_hz:=50.0",
     )
+    parser.add_argument(
+        "--live-view", action="store_true",
+        help="serve the run live to Foxglove or Lichtblick (the live_view node, "
+        "ws://127.0.0.1:PORT; layout config/foxglove/driller.json)",
+    )
+    parser.add_argument(
+        "--live-view-port", type=int, default=8765, metavar="PORT",
+        help="the live view's port (default %(default)s)",
+    )
     options = parser.parse_args(argv)
+    if not 0 < options.live_view_port < 65536:
+        parser.error(f"--live-view-port must be in 1 ... 65535, got {options.live_view_port}")
     try:
         path = resolve_profile(options.scenario)
         profile = ScenarioProfile.load(path)
@@ -318,9 +336,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     if bag is not None and bag.exists():
         print(f"main job: {bag} exists already; choose another --bag", file=sys.stderr)
         return 2
+    port = options.live_view_port if options.live_view else None
     processes = job_processes(
-        path, profile, rtf, options.summary_json, options.sim_param, bag
+        path, profile, rtf, options.summary_json, options.sim_param, bag, port
     )
+    if port is not None:
+        print(
+            f"main job: live view on ws://127.0.0.1:{port} (Foxglove or Lichtblick: open "
+            f"a connection, Foxglove WebSocket; layout {config_file('foxglove', 'driller.json')})",
+            flush=True,
+        )
     timeout = 3.0 * profile.duration_s / rtf + 120.0
     status = run_job(processes, timeout)
     if bag is not None and status == 0:
