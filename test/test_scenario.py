@@ -599,3 +599,15 @@ def test_a_change_without_the_simulators_service_is_refused(ros_domain_id: int) 
         assert parameters.counts() == {"applied": 0, "refused": 1, "unanswered": 0}
     finally:
         harness.shutdown()
+
+
+def test_main_job_without_a_summary_passes_an_empty_string_ros_can_parse() -> None:
+    """``--summary-json ''`` (no summary): ``-p summary_json:=`` alone fails rcl's parsing,
+    which ended the scenario at start (exit 2); the empty string is YAML's ``''``."""
+    from drillstring_twin.nodes.main_job import job_processes
+
+    path = resolve_profile("default")
+    processes = {p.name: p for p in job_processes(path, ScenarioProfile.load(path), 16.7, "", [])}
+    for name in ("scenario", "advisor"):
+        assert "summary_json:=''" in processes[name].argv
+        assert "summary_json:=" not in processes[name].argv

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -194,6 +194,8 @@ class LiveViewNode(Node):
         self.rejected = 0
         self._wob_n = math.nan  # of the latest bit_torque
         self._last_png: bytes | None = None
+        self._broadcast_ns = 0  # the last time sent to viewers (the twin starts at 0)
+        self._pending: dict[str, Callable[[], channels.Payload]] = {}
         self._heard: set[str] = set()  # command topics heard from (else: the twin's report)
 
         self._foxglove = foxglove.Context()
@@ -244,15 +246,36 @@ class LiveViewNode(Node):
             f"(open it in Foxglove or Lichtblick: 'Open connection', Foxglove WebSocket)"
         )
 
+    def _log(self, topic: str, payload: Callable[[], channels.Payload],
+             time_ns: int | None = None) -> bool:
+        """Log on a JSON channel at ``time_ns`` (default: the twin's latest time); the
+        payload is built only when a viewer subscribes to the channel. Whether it was."""
+        channel = self._json[topic]
+        if not channel.has_sinks():
+            return False
+        channel.log(payload(), log_time=self.time_ns if time_ns is None else time_ns)
+        return True
+
     # -- the fast streams ----------------------------------------------------------------
     def _read_samples(self) -> None:
+        """Take the newest sample of each fast stream, then send the time and what the slow
+        streams left waiting (at most once per tick: a command stream of 80 a second is
+        shown at this rate, its latest value always)."""
         for _ in range(3):  # one callback per stream at most: each keeps one sample
             self._sampler_executor.spin_once(timeout_sec=0.0)
+        if self.time_ns > self._broadcast_ns:
+            self._broadcast_ns = self.time_ns
+            self.server.broadcast_time(self.time_ns)
+        pending, self._pending = self._pending, {}
+        for topic, payload in pending.items():
+            self._log(topic, payload)
+
+    def _later(self, topic: str, payload: Callable[[], channels.Payload]) -> None:
+        """Log on the next sampling tick, unless a newer payload replaces this one."""
+        self._pending[topic] = payload
 
     def _advance_time(self, time_ns: int) -> None:
-        if time_ns > self.time_ns:
-            self.time_ns = time_ns
-            self.server.broadcast_time(time_ns)
+        self.time_ns = max(self.time_ns, time_ns)
 
     def _on_clock(self, message: ClockMsg) -> None:
         self._advance_time(stamp_ns(message.clock))
@@ -271,11 +294,11 @@ class LiveViewNode(Node):
         time_ns = stamp_ns(message.header.stamp)
         self._advance_time(time_ns)
         self.map.set_pipe_count(n_pipes)
-        self._json[channels.SPEED_CHANNEL].log(
-            channels.speed_payload(time_ns, speeds), log_time=time_ns)
-        self._json[channels.TORQUE_CHANNEL].log(
-            channels.torque_payload(time_ns, efforts, self._wob_n), log_time=time_ns)
-        self.forwarded += 1
+        if self._log(channels.SPEED_CHANNEL, lambda: channels.speed_payload(time_ns, speeds),
+                     time_ns):
+            self.forwarded += 1
+        self._log(channels.TORQUE_CHANNEL,
+                  lambda: channels.torque_payload(time_ns, efforts, self._wob_n), time_ns)
 
     def _on_bit_torque(self, message: WrenchStamped) -> None:
         self._wob_n = float(message.wrench.force.z)
@@ -298,8 +321,8 @@ class LiveViewNode(Node):
         if commands == self.commands:
             return
         self.commands = commands
-        self._json[channels.COMMANDS_CHANNEL].log(
-            channels.commands_payload(self.time_ns, commands), log_time=self.time_ns)
+        self._later(channels.COMMANDS_CHANNEL,
+                    lambda: channels.commands_payload(self.time_ns, commands))
         point = commands.point
         if point is not None:
             self.map.move(self.time_ns / 1e9, point)
@@ -317,24 +340,24 @@ class LiveViewNode(Node):
 
     # -- the slow streams ----------------------------------------------------------------
     def _on_regime(self, message: String) -> None:
-        self._json[channels.REGIME_CHANNEL].log(
-            channels.regime_payload(self.time_ns, message.data), log_time=self.time_ns)
+        self._log(channels.REGIME_CHANNEL,
+                  lambda: channels.regime_payload(self.time_ns, message.data))
 
     def _on_advisory(self, message: DiagnosticArray) -> None:
         status = _only_status(message)
         if status is None:
             return
         level, text, values = status
-        self._json[channels.ADVISORY_CHANNEL].log(
-            channels.advisory_payload(self.time_ns, level, text, values), log_time=self.time_ns)
+        self._later(channels.ADVISORY_CHANNEL,
+                    lambda: channels.advisory_payload(self.time_ns, level, text, values))
         self.map.recommend(channels.recommended_point(self.map.drive_mode, values))
 
     def _on_prediction(self, message: DiagnosticArray) -> None:
         status = _only_status(message)
         if status is not None:
             _, text, values = status
-            self._json[channels.PREDICTION_CHANNEL].log(
-                channels.prediction_payload(self.time_ns, text, values), log_time=self.time_ns)
+            self._log(channels.PREDICTION_CHANNEL,
+                      lambda: channels.prediction_payload(self.time_ns, text, values))
 
     def _on_diagnostics(self, message: DiagnosticArray) -> None:
         """The twin's model (which map), and the commands it reports in force, for the
@@ -365,8 +388,10 @@ class LiveViewNode(Node):
 
     # -- map and heartbeat ---------------------------------------------------------------
     def _draw_map(self) -> None:
+        """Draw the map if it changed, a viewer subscribes, and the last drawing is old
+        enough (``map_rate_hz``)."""
         wall = time.monotonic()
-        if not self.map.due(wall):
+        if not self.map.due(wall) or not self._map_channel.has_sinks():
             return
         png = self.map.draw(wall)
         if png is not None:
@@ -374,7 +399,7 @@ class LiveViewNode(Node):
             self._publish_map()
 
     def _publish_map(self) -> None:
-        if self._last_png is None:
+        if self._last_png is None or not self._map_channel.has_sinks():
             return
         sec, nsec = divmod(self.time_ns, 1_000_000_000)
         self._map_channel.log(
@@ -385,12 +410,11 @@ class LiveViewNode(Node):
         self.maps_published += 1
 
     def _heartbeat(self) -> None:
-        self._json[channels.COMMANDS_CHANNEL].log(
-            channels.commands_payload(self.time_ns, self.commands), log_time=self.time_ns)
-        self._json[channels.STATUS_CHANNEL].log(
-            channels.status_payload(self.time_ns, self.map.status, self.map.n_pipes,
-                                    self.map.drive_mode, self.forwarded),
-            log_time=self.time_ns)
+        self._log(channels.COMMANDS_CHANNEL,
+                  lambda: channels.commands_payload(self.time_ns, self.commands))
+        self._log(channels.STATUS_CHANNEL, lambda: channels.status_payload(
+            self.time_ns, self.map.status, self.map.n_pipes, self.map.drive_mode,
+            self.forwarded))
         self._publish_map()
 
     def report(self) -> str:

@@ -73,6 +73,8 @@ def _parameter(name: str, value: bool | int | float | str) -> list[str]:
         text = "true" if value else "false"
     elif isinstance(value, float):
         text = repr(value)  # keeps the decimal point: a double stays a double
+    elif value == "":
+        text = "''"  # YAML's empty string: `name:=` alone does not parse
     else:
         text = str(value)
     return ["-p", f"{name}:={text}"]
