@@ -101,7 +101,7 @@ LIVE_VIEW_SPECS: dict[str, ParameterSpec] = {
         _start_up("host", "127.0.0.1", "-", "address the WebSocket server binds to"),
         _start_up("port", 8765, "-", "TCP port of the WebSocket server (0: any free port)",
                   0, 65535),
-        _start_up("state_rate_hz", 30.0, "Hz (wall)",
+        _start_up("state_rate_hz", 20.0, "Hz (wall)",
                   "samples of joint_states, bit_torque and /clock forwarded per second",
                   1.0, 1000.0),
         _start_up("map_rate_hz", 2.0, "Hz (wall)",
@@ -196,6 +196,7 @@ class LiveViewNode(Node):
         self._last_png: bytes | None = None
         self._broadcast_ns = 0  # the last time sent to viewers (the twin starts at 0)
         self._pending: dict[str, Callable[[], channels.Payload]] = {}
+        self._commands_changed = False
         self._heard: set[str] = set()  # command topics heard from (else: the twin's report)
 
         self._foxglove = foxglove.Context()
@@ -258,14 +259,21 @@ class LiveViewNode(Node):
 
     # -- the fast streams ----------------------------------------------------------------
     def _read_samples(self) -> None:
-        """Take the newest sample of each fast stream, then send the time and what the slow
-        streams left waiting (at most once per tick: a command stream of 80 a second is
-        shown at this rate, its latest value always)."""
+        """Take the newest sample of each fast stream, then send the time, the commands and
+        what the slow streams left waiting (at most once per tick: a command stream of 80 a
+        second is shown at this rate, its latest value always)."""
         for _ in range(3):  # one callback per stream at most: each keeps one sample
             self._sampler_executor.spin_once(timeout_sec=0.0)
         if self.time_ns > self._broadcast_ns:
             self._broadcast_ns = self.time_ns
             self.server.broadcast_time(self.time_ns)
+        if self._commands_changed:  # (a ramp of 80 commands a second adds at most
+            self._commands_changed = False  # state_rate_hz points to the trail)
+            point = self.commands.point
+            if point is not None:
+                self.map.move(self.time_ns / 1e9, point)
+            self._log(channels.COMMANDS_CHANNEL,
+                      lambda: channels.commands_payload(self.time_ns, self.commands))
         pending, self._pending = self._pending, {}
         for topic, payload in pending.items():
             self._log(topic, payload)
@@ -321,11 +329,7 @@ class LiveViewNode(Node):
         if commands == self.commands:
             return
         self.commands = commands
-        self._later(channels.COMMANDS_CHANNEL,
-                    lambda: channels.commands_payload(self.time_ns, commands))
-        point = commands.point
-        if point is not None:
-            self.map.move(self.time_ns / 1e9, point)
+        self._commands_changed = True
 
     def _on_wob(self, message: Float64) -> None:
         self._command(WOB_TOPIC, float(message.data), wob_n=float(message.data))
