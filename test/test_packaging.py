@@ -85,6 +85,8 @@ def test_colcon_build(colcon_build: ColconBuild) -> None:
     assert (prefix / "share" / PACKAGE / "package.xml").is_file()
     executable = prefix / "lib" / PACKAGE / EXECUTABLE
     assert executable.is_file(), f"no {executable}"
+    for node in ("simulator", "scenario", "advisor", "recorder", "live_view"):
+        assert (prefix / "lib" / PACKAGE / node).is_file(), f"no {node} for ros2 run"
 
     result = subprocess.run(
         [str(executable), "--help"],
