@@ -45,7 +45,7 @@ from drillstring_twin.region_map import CURRENT_COLOUR, RegionMap
 from drillstring_twin.resources import config_file
 
 PUBLISH_RATE_HZ = 20.0
-MAP_SIZE = (480, 360)
+MAP_SIZE = (640, 480)
 TORQUE_NM, WOB_N = 3191.2, 27692.2  # the simulator's initial commands
 RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10_000,
                         reliability=ReliabilityPolicy.RELIABLE,

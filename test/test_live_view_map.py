@@ -18,7 +18,7 @@ from drillstring_twin.nodes import live_view_channels as channels
 from drillstring_twin.nodes.live_view_map import LiveMap, MapSettings
 from drillstring_twin.resources import config_file
 
-SIZE = (400, 300)
+SIZE = (640, 480)
 
 
 def published(params: ModelParameters | None = None, **extra: str) -> dict[str, str]:

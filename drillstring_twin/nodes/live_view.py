@@ -107,8 +107,8 @@ LIVE_VIEW_SPECS: dict[str, ParameterSpec] = {
         _start_up("map_rate_hz", 2.0, "Hz (wall)",
                   "most drawings of the region map per second (it is drawn when the "
                   "commands, the recommendation or the twin change)", 0.1, 20.0),
-        _start_up("map_width", 800, "pixels", "width of the region map image", 200, 4000),
-        _start_up("map_height", 600, "pixels", "height of the region map image", 150, 4000),
+        _start_up("map_width", 800, "pixels", "width of the region map image", 640, 4000),
+        _start_up("map_height", 600, "pixels", "height of the region map image", 480, 4000),
         _start_up("trail_s", 600.0, "s (simulated)",
                   "how much of the operating point's past the map's trail shows", 1.0, 1e7),
         _start_up("boundaries_path", "", "-",
