@@ -66,6 +66,11 @@ def _silence_stdout() -> None:
 
 def _failure(command: str, error: Exception) -> int:
     """The message and exit code for an exception a subcommand raised."""
+    from .bags import BagError
+
+    if isinstance(error, BagError):  # a damaged bag, as for the bag subcommands
+        _say(f"{command}: error: {error}")
+        return EXIT_FAILED
     if isinstance(error, ValueError):  # ParameterError, ArgumentRangeError, BoundaryFileError, ...
         _say(f"{command}: error: {error}")
         return EXIT_BAD_INPUT

@@ -50,7 +50,8 @@ RECOMMENDED_WOB_TOPIC = "advisor/recommended_wob"
 
 
 class BagInputError(ValueError):
-    """The bag cannot be read, or holds nothing to draw (exit code 2)."""
+    """The bag holds nothing to draw (exit code 2; a bag that cannot be read is a
+    BagError, exit code 1, as for the ``bag`` subcommands)."""
 
 
 @dataclass
@@ -120,9 +121,9 @@ def _path(events: list[tuple[int, int, float]], start: tuple[int, dict[str, floa
 
 
 def read_run_path(path: Path, namespace: str | None = None) -> RunPath:
-    """The run's path through its command plane; BagInputError if there is none."""
+    """The run's path through its command plane; BagInputError if there is none,
+    BagError if the bag cannot be read."""
     from .analysis.twin_inputs import RIG_FIELD, TOP_DRIVE_LIMITS, TOP_DRIVE_PREFIX
-    from .bags.metadata import BagError
     from .bags.reading import (
         SURFACE_SPEED_COMMAND,
         SURFACE_TORQUE_COMMAND,
@@ -138,20 +139,17 @@ def read_run_path(path: Path, namespace: str | None = None) -> RunPath:
         *(f.name for group in (ModelParameters, SIScale) for f in fields(group)), RIG_FIELD,
         *(TOP_DRIVE_PREFIX + name for name in (*GAIN_NAMES, "controller", *TOP_DRIVE_LIMITS)),
     }
-    try:
-        with open_bag(path) as reader:
-            speed = read_scalar(reader, path, SURFACE_SPEED_COMMAND, namespace)
-            drive = SPEED if speed.value.size else TORQUE
-            series = {0: read_scalar(reader, path, WOB_COMMAND, namespace),
-                      1: speed if drive == SPEED else read_scalar(
-                          reader, path, SURFACE_TORQUE_COMMAND, namespace)}
-            recommended = [read_scalar(reader, path, name, namespace).value
-                           for name in (RECOMMENDED_WOB_TOPIC, RECOMMENDED_TOPICS[drive])]
-            start = _first_values(reader, path, START_KEYS[drive])
-            n_pipes = _pipe_count(reader, path, namespace)
-            published = read_diagnostic_values(reader, path, twin_keys)
-    except BagError as error:
-        raise BagInputError(str(error)) from None
+    with open_bag(path) as reader:  # BagError if it cannot be read
+        speed = read_scalar(reader, path, SURFACE_SPEED_COMMAND, namespace)
+        drive = SPEED if speed.value.size else TORQUE
+        series = {0: read_scalar(reader, path, WOB_COMMAND, namespace),
+                  1: speed if drive == SPEED else read_scalar(
+                      reader, path, SURFACE_TORQUE_COMMAND, namespace)}
+        recommended = [read_scalar(reader, path, name, namespace).value
+                       for name in (RECOMMENDED_WOB_TOPIC, RECOMMENDED_TOPICS[drive])]
+        start = _first_values(reader, path, START_KEYS[drive])
+        n_pipes = _pipe_count(reader, path, namespace)
+        published = read_diagnostic_values(reader, path, twin_keys)
     events = [(int(t), axis, float(v)) for axis, s in series.items()
               for t, v in zip(s.log_ns, s.value, strict=True)]
     if not events:

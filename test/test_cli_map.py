@@ -191,11 +191,11 @@ def test_bad_bags_are_one_line_errors(tmp_path: Path, capsys: pytest.CaptureFixt
     write_bag(damaged, COMMANDS)
     storage = damaged / "damaged_0.mcap"
     storage.write_bytes(storage.read_bytes()[:300])
-    for bag, message in ((tmp_path / "missing", "does not exist"),
-                         (tmp_path / "quiet", "holds no commands"),
-                         (damaged, "cannot read the bag")):
+    for bag, message, expected in ((tmp_path / "missing", "does not exist", 1),
+                                   (tmp_path / "quiet", "holds no commands", 2),
+                                   (damaged, "cannot read the bag", 1)):
         code, err = run(capsys, "--n", "10", "--bag", str(bag), "--png", str(tmp_path / "m.png"))
-        assert code == 2, err
+        assert code == expected, err  # a bag that cannot be read: 1, as for `bag`
         assert len(err.strip().splitlines()) == 1 and message in err
     with pytest.raises(BagInputError):
         read_run_path(tmp_path / "quiet")
