@@ -57,11 +57,10 @@ from .model import (
     load_rig,
     override_rig,
 )
+from .model.parameters import RPM_PER_RAD_S
 from .model.top_drive import GAIN_NAMES
 from .output import ProgressLines, text_stream, write_json
 from .resources import config_file
-
-RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 
 
 def _finite_or_none(value: float) -> float | None:

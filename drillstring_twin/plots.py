@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .model.parameters import RPM_PER_RAD_S
 from .output import save_figure
 
 REGIME_COLOURS = {
@@ -36,7 +37,6 @@ ADVISORY_MEANINGS = {
     "ERROR": "ERROR: stick-slip/sticking seen or rotation impossible",
     "STALE": "STALE: not assessed",
 }
-RPM_PER_RAD_S = 60.0 / (2.0 * np.pi)
 WOB_COLOUR = "tab:blue"
 DRIVE_COLOUR = "tab:red"
 DISK_COLOURS = {

@@ -33,8 +33,9 @@ from PIL import Image, ImageDraw, ImageFont
 from .analysis.boundary_model import Boundaries
 from .analysis.boundary_plot import CURVE_STYLES, REGION_COLOURS, region_grid
 from .analysis.speed_boundary_model import SpeedBoundaries
-from .analysis.speed_boundary_plot import RPM_PER_RAD_S, SPEED_CURVE_STYLES, speed_region_grid
+from .analysis.speed_boundary_plot import SPEED_CURVE_STYLES, speed_region_grid
 from .model import ParameterError, SIScale
+from .model.parameters import RPM_PER_RAD_S
 
 Point = tuple[float, float]
 RGB = tuple[int, int, int]

@@ -10,6 +10,7 @@ import math
 from collections import deque
 from dataclasses import asdict, dataclass
 
+from ..model.parameters import RPM_PER_RAD_S
 from .advice import Advice, Level
 
 
@@ -100,7 +101,7 @@ def format_history(history: ChangeHistory, who: str) -> str:
         when = f"{change.time_s:8.1f} s" if math.isfinite(change.time_s) else f"{'-':>8} s"
         drive = f"torque {change.surface_torque_nm:7.1f} N m"
         if math.isnan(change.surface_torque_nm) and not math.isnan(change.surface_speed_rad_s):
-            drive = f"speed {change.surface_speed_rad_s * 60.0 / (2.0 * math.pi):7.1f} rpm"
+            drive = f"speed {change.surface_speed_rad_s * RPM_PER_RAD_S:7.1f} rpm"
         lines.append(
             f"  {when}  {change.level:<5s} {change.region:<28s} "
             f"{drive}, WOB {change.wob_n / 1e3:6.2f} kN: {change.message}"

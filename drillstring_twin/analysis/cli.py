@@ -31,6 +31,7 @@ from ..cli_args import (
 )
 from ..cli_simulate import gain_argument, rig_argument, string_from_args, top_drive_from_args
 from ..model import CONTROLLERS, DRIVE_MODES, DrillString, ModelParameters
+from ..model.parameters import RPM_PER_RAD_S
 from ..model.top_drive import GAIN_NAMES
 from ..output import text_stream, write_json
 from ..progress_bar import ProgressDisplay
@@ -44,7 +45,7 @@ from .bifurcation import (
 )
 from .periodic import SpeedPath
 from .progress import ProgressCallback, part_of
-from .speed_bifurcation import RPM_PER_RAD_S, SpeedBifurcationDiagram, speed_bifurcation_diagram
+from .speed_bifurcation import SpeedBifurcationDiagram, speed_bifurcation_diagram
 
 TORQUE_VARY = ("eps", "ups")
 SPEED_VARY = ("wob", "speed")

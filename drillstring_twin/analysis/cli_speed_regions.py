@@ -34,6 +34,7 @@ from ..cli_args import (
 )
 from ..cli_simulate import gain_argument, rig_argument
 from ..model import CONTROLLERS, DRIVE_MODES, ParameterError, Rig, SpeedPoint, override_rig
+from ..model.parameters import RPM_PER_RAD_S
 from ..model.top_drive import TopDrive
 from ..output import text_stream, write_json
 from ..progress_bar import ProgressDisplay
@@ -44,7 +45,6 @@ from .parallel import Executor, run_tasks
 from .periodic.speed_limits import speed_stick_slip_window
 from .progress import ProgressCallback
 from .speed_boundary_compute import (
-    RAD_S_PER_RPM,
     SHIPPED_SPEED_MAPS,
     SpeedMapRange,
     compute_speed_boundaries,
@@ -54,9 +54,6 @@ from .speed_boundary_file import SpeedBoundaryKey, read_speed_boundaries, write_
 from .speed_boundary_model import SpeedBoundaries, SpeedWindowSamples
 from .speed_boundary_plot import plot_speed_maps
 from .speed_verification import proposed_starts, reached_regime
-
-RPM_PER_RAD_S = 1.0 / RAD_S_PER_RPM
-
 
 TORQUE_ONLY_FLAGS = (("--eps", "eps"), ("--ups", "ups"), ("--eps-range", "eps_range"),
                      ("--search-fractions", "search_fractions"), ("--mark", "mark"))

@@ -10,7 +10,6 @@ Uses only the model; the runs are independent tasks for :func:`.parallel.run_tas
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -27,7 +26,7 @@ from ..model import (
     initial_state,
     simulate,
 )
-from ..model.parameters import check_non_negative, check_positive
+from ..model.parameters import RAD_S_PER_RPM, RPM_PER_RAD_S, check_non_negative, check_positive
 from ..model.top_drive import check_controller
 from .parallel import Executor, run_tasks
 
@@ -167,9 +166,9 @@ def compare_controllers(
 
 def rpm(speed_rad_s: float) -> float:
     """Revolutions per minute of an angular speed in rad/s."""
-    return speed_rad_s * 60.0 / (2.0 * math.pi)
+    return speed_rad_s * RPM_PER_RAD_S
 
 
 def rad_s(speed_rpm: float) -> float:
     """rad/s of an angular speed in revolutions per minute."""
-    return speed_rpm * 2.0 * math.pi / 60.0
+    return speed_rpm * RAD_S_PER_RPM

@@ -68,7 +68,7 @@ from ..model import (
     simulate,
 )
 from ..model._jit import kernel_threads
-from ..model.parameters import check_finite, check_non_negative, check_positive
+from ..model.parameters import RPM_PER_RAD_S, check_finite, check_non_negative, check_positive
 from .basins import UNRESOLVED, slowest_stick_period
 from .boundaries import ROTATION
 from .lookahead import FATES, PredictionSettings, certificates, follow
@@ -79,7 +79,6 @@ IntArray = NDArray[np.int64]
 ManeuverKind = Literal["torque_pulse", "wob_relief", "combined", "speed_pulse"]
 TORQUE_FAMILIES: tuple[ManeuverKind, ...] = ("torque_pulse", "wob_relief", "combined")
 SPEED_FAMILIES: tuple[ManeuverKind, ...] = ("speed_pulse", "wob_relief")
-RPM = 2.0 * math.pi / 60.0
 """rad/s per rpm."""
 
 
@@ -219,7 +218,8 @@ class Maneuver:
         if self.wob_change:
             parts.append(f"lift WOB by {scale.wob_to_si(self.wob_change) / 1e3:.1f} kN")
         if self.speed_change:
-            parts.append(f"raise the speed by {scale.speed_to_si(self.speed_change) / RPM:.1f} rpm")
+            rpm = scale.speed_to_si(self.speed_change) * RPM_PER_RAD_S
+            parts.append(f"raise the speed by {rpm:.1f} rpm")
         return f"{' and '.join(parts)} for {scale.time_to_si(self.duration):.1f} s"
 
 

@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from ..model import CONTROLLERS, ParameterError, SIScale, design_top_drive
-from ..model.parameters import check_non_negative, command_refusal
+from ..model.parameters import RPM_PER_RAD_S, check_non_negative, command_refusal
 from .advice import (
     BAD_REGIMES,
     BOUNDARY_FILE_PATTERN,
@@ -52,7 +52,6 @@ from .speed_boundary_file import SpeedBoundaryKey, read_speed_boundaries
 from .speed_boundary_model import SpeedBoundaries, inner_edge
 from .twin_inputs import PipeCountTracker, SpeedTwin
 
-RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 DRIVE_MODE_FIELD = "drive_mode"
 SEARCH_POINTS = 201
 """Commands scanned along one axis for the nearest qualifying one (then bisected)."""

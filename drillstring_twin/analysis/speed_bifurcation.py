@@ -22,7 +22,6 @@ bit speed in rad/s and rpm, the weight on bit in N.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -32,6 +31,7 @@ from numpy.typing import NDArray
 from scipy.optimize import brentq
 
 from ..model import DrillString, HybridState, Mode, ParameterError, SIScale, simulate
+from ..model.parameters import RPM_PER_RAD_S
 from ..model.speed_equilibria import held_rotation, held_sticking, motor_limit_wob
 from .bifurcation import (
     BifurcationDiagram,
@@ -49,7 +49,6 @@ from .speed_verification import wound_up
 
 FloatArray = NDArray[np.float64]
 
-RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 EQUILIBRIUM_SAMPLES = 600
 """Points of the sampled held rotation and sticking branches."""
 PEAK_SAMPLES = 100

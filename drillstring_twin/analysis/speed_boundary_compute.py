@@ -18,14 +18,12 @@ from pathlib import Path
 import numpy as np
 
 from ..model import DrillString, ParameterError, Rig
-from ..model.parameters import check_positive
+from ..model.parameters import RAD_S_PER_RPM, check_positive
 from ..model.top_drive import TopDrive
 from .boundary_model import SAMPLE_NOT_COMPUTED, Provenance
 from .periodic.speed_limits import SpeedWindow, speed_stick_slip_windows
 from .progress import ProgressCallback
 from .speed_boundary_model import SpeedBoundaries, SpeedWindowSamples
-
-RAD_S_PER_RPM = 2.0 * math.pi / 60.0
 
 
 @dataclass(frozen=True)

@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from ..model import ModelParameters, ParameterError, SIScale
+from ..model.parameters import RPM_PER_RAD_S
 from ..model.top_drive import ControllerGains, TopDrive, check_controller
 from . import boundary_records as records
 from .boundary_file import (
@@ -78,7 +79,6 @@ from .speed_boundary_model import (
 )
 
 SPEED_FORMAT_VERSION = 2
-RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 
 
 @dataclass(frozen=True)

@@ -3,20 +3,19 @@ panel per controller, side by side."""
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ..model.parameters import RPM_PER_RAD_S
 from ..output import save_figure
 from .boundary_model import BoundaryCoverageError
 from .boundary_plot import REGION_COLOURS, UNKNOWN
 from .boundary_regions import region_name
 from .speed_boundary_model import SpeedBoundaries
 
-RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 SPEED_CURVE_STYLES = {  # (colour, line style)
     "H": ("tab:blue", "-"),
     "ML": ("tab:purple", ":"),

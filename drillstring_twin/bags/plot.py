@@ -117,7 +117,8 @@ def command_panel(
     """The panel of the commands on ``timeline`` (None if the bag has none): WOB in kN; the
     surface torque in N m or the speed setpoint in rpm; recommendations dashed. Commands the
     twin refuses whatever its limits are not drawn (the legend counts them)."""
-    from drillstring_twin.plots import RPM_PER_RAD_S, CommandPanel
+    from drillstring_twin.model.parameters import RPM_PER_RAD_S
+    from drillstring_twin.plots import CommandPanel
 
     if not commands.recorded:
         return None

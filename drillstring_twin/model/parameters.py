@@ -13,6 +13,8 @@ from typing import Any
 
 RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 """Revolutions per minute in one rad/s: how drillers read speeds."""
+RAD_S_PER_RPM = 1.0 / RPM_PER_RAD_S
+"""rad/s in one revolution per minute."""
 
 
 class ParameterError(ValueError):

@@ -18,6 +18,7 @@ from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 from drillstring_twin.model import Regime
+from drillstring_twin.model.parameters import RPM_PER_RAD_S
 from drillstring_twin.model.top_drive import GAIN_NAMES
 
 from .interface import MODEL_STATUS_NAME, TOP_DRIVE_STATUS_NAME
@@ -30,7 +31,6 @@ _WARN_REGIMES = (Regime.STICK_SLIP, Regime.BIT_STICKING)
 
 HARDWARE_ID = "drillstring"
 
-RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 
 
 @dataclass(frozen=True)
