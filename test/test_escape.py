@@ -49,6 +49,7 @@ from drillstring_twin.resources import config_file
 
 P1 = OperatingPoint(ups=168.0, eps=235.0)
 FIG4 = OperatingPoint(ups=129.42, eps=170.0)
+RAD_S_PER_RPM = 2.0 * math.pi / 60.0
 SCALE = SIScale()
 
 
@@ -131,10 +132,12 @@ def test_the_maneuver_is_described_in_si() -> None:
     both = Maneuver("combined", 14.2, 26.5, 0.0, 1.3, 0.3, False)
     assert "N m and lift WOB by 4.2 kN for 8.0 s" in both.describe(SCALE)
     assert both.pulse(P1) == OperatingPoint(168.0 + 14.2, 235.0 - 26.5)
-    speed = Maneuver("speed_pulse", 0.0, 0.0, SCALE.speed_from_si(10 * escape.RPM), 0.8, 0.1, True)
+    speed = Maneuver(
+        "speed_pulse", 0.0, 0.0, SCALE.speed_from_si(10 * RAD_S_PER_RPM), 0.8, 0.1, True
+    )
     assert speed.describe(SCALE) == "raise the speed by 10.0 rpm for 4.9 s"
     assert speed.pulse(SpeedPoint(20.0, 50.0)).setpoint == pytest.approx(
-        20.0 + SCALE.speed_from_si(10 * escape.RPM))
+        20.0 + SCALE.speed_from_si(10 * RAD_S_PER_RPM))
     with pytest.raises(ParameterError, match="SpeedPoint"):
         speed.pulse(P1)
 
@@ -245,14 +248,14 @@ def test_a_speed_driven_string_escapes_stick_slip_with_a_step_of_the_setpoint() 
     rig = load_rig(config_file("rigs", "land_3000m.yaml"))
     scale = rig.si_scale()
     system = DrillString(rig.model_parameters(), rig.design_top_drive("stiff_pi").speed_loop(scale))
-    point = SpeedPoint(scale.speed_from_si(50.0 * escape.RPM), scale.wob_from_si(50e3))
+    point = SpeedPoint(scale.speed_from_si(50.0 * RAD_S_PER_RPM), scale.wob_from_si(50e3))
     rest = initial_state(system, point, "rest")
     rest.y[system.layout.setpoint] = point.setpoint
     result = advance_batch(system, rest.y[None, :], np.array([int(rest.mode)]), point,
                            scale.time_from_si(60.0))
     state = HybridState(result.y[0], Mode(int(result.mode[0])))
     limits = ManeuverLimits(max_ups=0.0, min_eps=0.0,
-                            max_setpoint=scale.speed_from_si(150.0 * escape.RPM),
+                            max_setpoint=scale.speed_from_si(150.0 * RAD_S_PER_RPM),
                             max_duration=scale.time_from_si(60.0))
     judge = PredictionSettings(horizon=scale.time_from_si(30.0),
                                horizon_limit=scale.time_from_si(120.0), chunks=15)

@@ -129,7 +129,7 @@ class Harness(RosHarness):
     """The simulator (stepped), the live view, a probe that records what the twin sent, and
     a Foxglove client."""
 
-    def __init__(self, domain_id: int) -> None:
+    def __init__(self, domain_id: int, **twin: Any) -> None:
         super().__init__(domain_id)
         self.joint_states: dict[int, JointState] = {}
         self.clock_ns: list[int] = []
@@ -137,9 +137,9 @@ class Harness(RosHarness):
         self.probe.create_subscription(ClockMsg, "/clock", self._on_clock, RECORD_QOS)
         self.wob_pub = self.probe.create_publisher(Float64, "cmd/wob", COMMAND_QOS)
         self.sim = SimulatorNode(context=self.context, parameter_overrides=[
-            Parameter(k, value=v) for k, v in {
+            Parameter(k, value=v) for k, v in ({
                 "publish_rate_hz": PUBLISH_RATE_HZ, "real_time_factor": 0.0,
-                "initial_state": "rest", "publish_clock": True}.items()
+                "initial_state": "rest", "publish_clock": True} | twin).items()
         ])
         self.executor.add_node(self.sim)
         self.view = LiveViewNode(context=self.context, parameter_overrides=[
@@ -311,3 +311,31 @@ def test_the_main_job_starts_the_live_view_only_when_asked() -> None:
     [view] = [p for p in job_processes(path, profile, 16.7, "", [], None, 9001)
               if p.name == "live_view"]
     assert view.argv[-2:] == ["-p", "port:=9001"] and not view.finishes
+
+
+def test_a_speed_driven_twin_gets_its_closed_loop_map_and_its_setpoint_in_rpm(
+    ros_domain_id: int,
+) -> None:
+    """land_3000m under the stiff PI loop at 50 rpm and 50 kN: the map is the shipped
+    closed-loop map of that rig, pipe count and controller; the setpoint is shown in rpm."""
+    setpoint = 50.0 * 2.0 * math.pi / 60.0
+    ros = Harness(ros_domain_id, drive_mode="speed", rig="land_3000m",
+                  initial_surface_speed_rad_s=setpoint, initial_wob_n=50e3)
+    try:
+        ros.wait(lambda: channels.MAP_CHANNEL in ros.client.channels)
+        ros.client.subscribe_all()
+        ros.step(2)
+        ros.wait(lambda: bool(ros.client.raw_messages(channels.MAP_CHANNEL)))
+        assert _map_image(ros, -1).size == MAP_SIZE
+        assert ros.view.map.status.startswith("speed-driven twin, n = 20")
+        assert "stiff_pi" in ros.view.map.status
+        ros.wait(lambda: any(
+            c["drive_mode"] == "speed" and c["speed_setpoint_rpm"] is not None
+            for c in ros.client.json_messages(channels.COMMANDS_CHANNEL)))
+        shown = [c for c in ros.client.json_messages(channels.COMMANDS_CHANNEL)
+                 if c["speed_setpoint_rpm"] is not None][-1]
+        assert shown["speed_setpoint_rpm"] == pytest.approx(50.0, rel=1e-9)
+        assert shown["surface_torque_nm"] is None  # the motor's torque is not a command
+        assert ros.view.commands.point == pytest.approx((50e3, setpoint))
+    finally:
+        ros.close()
