@@ -5,12 +5,13 @@ sensitivity ``Phi = dx(T)/dx(0)`` (the reduced state: twists, speeds and, for a 
 string, the loop's states) and the sensitivity to one command (``ups``, ``eps`` or the speed
 setpoint). The slip Jacobian at a state depends on the state only through the bit speed, via
 ``q = -dT_b/dw_b`` (:meth:`DrillString.slip_matrix`), and, with a speed loop, through whether
-the motor is saturated there; the chain operator is applied link by link, so a step costs
-``O(N)`` per tangent vector. The scheme is the fixed-step Dormand-Prince 5th-order method of
-:mod:`.kernel` with ``n_steps`` equal steps, applied to the augmented system, so ``Phi`` is
-the exact derivative of the discrete flow map. As in :mod:`.kernel`, the speed loop is an
-argument of its own (``None`` when torque-driven), so that numba compiles the torque-driven
-flow without it.
+the motor is saturated there; the chain operator (eq. (3)) is applied link by link, so a
+step costs ``O(N)`` per tangent vector. The tangent vectors are the columns of one array, so
+that each link is applied to all of them in one contiguous (vectorised) loop. The scheme is
+the fixed-step Dormand-Prince 5th-order method of :mod:`.kernel` with ``n_steps`` equal
+steps, applied to the augmented system, so ``Phi`` is the exact derivative of the discrete
+flow map. As in :mod:`.kernel`, the speed loop is an argument of its own (``None`` when
+torque-driven), so that numba compiles the torque-driven flow without it.
 """
 
 from __future__ import annotations
@@ -27,7 +28,6 @@ from .kernel import (
     SLIP_FORWARD,
     KernelSystem,
     LoopGains,
-    chain_field,
     friction_magnitude,
     friction_slope,
     hermite_interior_minimum,
@@ -45,26 +45,53 @@ PARAM_SETPOINT = 3  # the speed loop's setpoint (a constant state in an orbit)
 
 
 @jit
-def _tangent_field(rows: FloatArray, slope: float, system: KernelSystem, out: FloatArray) -> None:
-    """``out[r] = A(q) rows[r]`` for every row: the slip Jacobian of eq. (5) (reduced state),
-    the linear chain plus the friction weakening ``q`` as negative damping on the bit."""
+def _tangent_field(
+    columns: FloatArray, slope: float, system: KernelSystem, carried: FloatArray,
+    out: FloatArray,
+) -> None:
+    """``out[:, c] = A(q) columns[:, c]`` for every tangent vector (a column): the slip
+    Jacobian of eq. (5) (reduced state), the linear chain of :func:`.kernel.chain_field`
+    applied link by link to all vectors at once, plus the friction weakening ``q`` as negative
+    damping on the bit. ``carried`` (one entry per vector) is scratch space for the torque of
+    the link above the current disk."""
     layout = layout_of(system)
-    bit = layout.bit_speed
-    bit_inertia = system.inv_inertia[layout.n_disks - 1]
-    for r in range(rows.shape[0]):
-        chain_field(rows[r], system, out[r])
-        out[r, bit] += slope * rows[r, bit] * bit_inertia
+    n, w0, bit = layout.n_disks, layout.speeds, layout.bit_speed
+    inv_inertia = system.inv_inertia
+    link_c, link_k, ground = system.link_damping, system.link_stiffness, system.ground_damping
+    k = columns.shape[1]
+    for a in range(k):
+        carried[a] = 0.0
+    for i in range(n):
+        g, inv = ground[i], inv_inertia[i]
+        speed, rate = columns[w0 + i], out[w0 + i]
+        if i < n - 1:
+            c_i, k_i = link_c[i], link_k[i]
+            below, twist, twist_rate = columns[w0 + i + 1], columns[i], out[i]
+            for a in range(k):
+                torque = carried[a] - g * speed[a]
+                relative = speed[a] - below[a]
+                transmitted = k_i * twist[a] + c_i * relative
+                carried[a] = transmitted
+                twist_rate[a] = relative
+                rate[a] = (torque - transmitted) * inv
+        else:
+            for a in range(k):
+                rate[a] = (carried[a] - g * speed[a]) * inv
+    weakening, bit_speeds, bit_rates = slope, columns[bit], out[bit]
+    bit_inertia = inv_inertia[n - 1]
+    for a in range(k):
+        bit_rates[a] += weakening * bit_speeds[a] * bit_inertia
 
 
 @jit
 def _loop_tangent_field(
-    y: FloatArray, rows: FloatArray, param: int, system: KernelSystem, loop: LoopGains,
+    y: FloatArray, columns: FloatArray, param: int, system: KernelSystem, loop: LoopGains,
     out: FloatArray,
 ) -> None:
     """Add the speed loop's part of the slip Jacobian at the state ``y`` to ``out`` (as
     :meth:`DrillString.slip_matrix`): the motor torque follows the demand, or stays at its
     limit where the motor saturates (then only the back-calculation acts on the integral).
-    With ``param = PARAM_SETPOINT`` the last row gets the setpoint's inhomogeneous term."""
+    With ``param = PARAM_SETPOINT`` the last column gets the setpoint's inhomogeneous term."""
     layout = layout_of(system, loop)
     table = layout.speeds
     integral, slow, band = layout.loop, layout.loop + 1, layout.loop + 2
@@ -72,52 +99,73 @@ def _loop_tangent_field(
     saturated = demand != torque
     k0, c0 = system.link_stiffness[0], system.link_damping[0]
     inv_table = system.inv_inertia[0]
-    for r in range(rows.shape[0]):
-        row = rows[r]
-        pipe = k0 * row[0] + c0 * (row[table] - row[table + 1])  # the top link's torque
-        error = -row[table] - loop.impedance_gain * row[band]
+    for a in range(columns.shape[1]):
+        # the top link's torque
+        pipe = k0 * columns[0, a] + c0 * (columns[table, a] - columns[table + 1, a])
+        error = -columns[table, a] - loop.impedance_gain * columns[band, a]
         if saturated:
-            out[r, integral] = -(loop.ki / loop.kp) * row[integral]
+            out[integral, a] = -(loop.ki / loop.kp) * columns[integral, a]
         else:
-            out[r, table] += (loop.kp * error + loop.ki * row[integral]) * inv_table
-            out[r, integral] = error
-        out[r, slow] = (pipe - row[slow]) * loop.high_pass_rate
-        out[r, band] = (pipe - row[slow] - row[band]) * loop.low_pass_rate
+            out[table, a] += (loop.kp * error + loop.ki * columns[integral, a]) * inv_table
+            out[integral, a] = error
+        out[slow, a] = (pipe - columns[slow, a]) * loop.high_pass_rate
+        out[band, a] = (pipe - columns[slow, a] - columns[band, a]) * loop.low_pass_rate
     if param == PARAM_SETPOINT and not saturated:
-        last = rows.shape[0] - 1
-        out[last, table] += loop.kp * inv_table  # the error grows with the setpoint
-        out[last, integral] += 1.0
+        last = columns.shape[1] - 1
+        out[table, last] += loop.kp * inv_table  # the error grows with the setpoint
+        out[integral, last] += 1.0
 
 
 @jit
 def _augmented_field(
     y: FloatArray,
-    rows: FloatArray,
+    columns: FloatArray,
     param: int,
     drive: float,
     eps: float,
     system: KernelSystem,
     loop: LoopGains | None,
+    carried: FloatArray,
     dy: FloatArray,
-    drows: FloatArray,
+    dcolumns: FloatArray,
 ) -> None:
-    """Field of the state (kernel layout) and of the tangent rows; the last row carries the
-    command sensitivity when ``param`` is set. ``drive`` is as in :func:`.kernel.vector_field`."""
+    """Field of the state (kernel layout) and of the tangent vectors (the columns); the last
+    column carries the command sensitivity when ``param`` is set. ``drive`` is as in
+    :func:`.kernel.vector_field`; ``carried`` (one entry per vector) is scratch space."""
     layout = layout_of(system)
     vector_field(y, SLIP_FORWARD, drive, eps, system, loop, dy)
     w_b = y[layout.bit_speed]
     slope = friction_slope(w_b, eps, system.mu_c, system.mu_s, system.decay)
-    _tangent_field(rows, slope, system, drows)
+    _tangent_field(columns, slope, system, carried, dcolumns)
     if loop is not None:
-        _loop_tangent_field(y, rows, param, system, loop, drows)
-    last = rows.shape[0] - 1
+        _loop_tangent_field(y, columns, param, system, loop, dcolumns)
+    last = columns.shape[1] - 1
     if param == PARAM_UPS:
-        drows[last, layout.speeds] += system.inv_inertia[0]  # the drive acts on the table
+        dcolumns[layout.speeds, last] += system.inv_inertia[0]  # the drive acts on the table
     elif param == PARAM_EPS:
-        drows[last, layout.bit_speed] -= (
+        dcolumns[layout.bit_speed, last] -= (
             friction_magnitude(w_b, 1.0, system.mu_c, system.mu_s, system.decay)
             * system.inv_inertia[layout.n_disks - 1]
         )
+
+
+@jit
+def _combine(
+    base: FloatArray, h: float, weights: FloatArray, stages: FloatArray, count: int,
+    acc: FloatArray, out: FloatArray,
+) -> None:
+    """``out = base + h sum_{c < count} weights[c] stages[c]`` over flat arrays, the sum
+    accumulated stage by stage (``acc`` is scratch space)."""
+    size = base.size
+    for j in range(size):
+        acc[j] = 0.0
+    for c in range(count):
+        weight = weights[c]
+        stage = stages[c]
+        for j in range(size):
+            acc[j] += weight * stage[j]
+    for j in range(size):
+        out[j] = base[j] + h * acc[j]
 
 
 @jit
@@ -137,55 +185,48 @@ def slip_flow(
     ``y`` is a kernel state (its bit angle accumulates the integral of the bit speed);
     ``drive`` and ``loop`` are as in :func:`.kernel.vector_field` (the torque ``ups``, or the
     setpoint's ramp under the speed loop ``loop``).
-    ``tangents`` (rows, reduced size) holds tangent vectors of the reduced state, advanced by
-    the linearised flow; with ``param`` set, its last row is advanced with the inhomogeneous
-    term of that command (start it at zero to get ``dx/d(command)``).
+    ``tangents`` (reduced size, vectors; C-contiguous) holds tangent vectors of the reduced
+    state as its columns, advanced by the linearised flow; with ``param`` set, its last
+    column is advanced with the inhomogeneous term of that command (start it at zero to get
+    ``dx/d(command)``). Columns let every stage treat all vectors in one pass per link.
     Returns the lowest interior local minimum of the bit speed (from the cubic Hermite
     interpolant of each step) and its time, or ``(inf, nan)`` when the bit speed has no
     local minimum inside the segment.
     """
     m = y.size
-    k = tangents.shape[0]
-    r = tangents.shape[1]
+    r, k = tangents.shape
     h = duration / n_steps
     stage_y = np.empty((7, m))
-    stage_t = np.empty((7, k, r))
+    stage_t = np.empty((7, r, k))
     y_tmp = np.empty(m)
-    t_tmp = np.empty((k, r))
+    t_tmp = np.empty((r, k))
+    acc_y = np.empty(m)
+    acc_t = np.empty(r * k)
+    carried = np.empty(k)
+    flat = tangents.reshape(r * k)
+    flat_tmp = t_tmp.reshape(r * k)
+    flat_stages = stage_t.reshape(7, r * k)
     w_index = layout_of(system).bit_speed
     best = math.inf
     best_time = math.nan
-    _augmented_field(y, tangents, param, drive, eps, system, loop, stage_y[0], stage_t[0])
+    _augmented_field(
+        y, tangents, param, drive, eps, system, loop, carried, stage_y[0], stage_t[0]
+    )
     for step in range(n_steps):
         w_start = y[w_index]
         slope_start = stage_y[0, w_index]
         for s in range(5):
-            for j in range(m):
-                acc = 0.0
-                for c in range(s + 1):
-                    acc += DP5_A[s, c] * stage_y[c, j]
-                y_tmp[j] = y[j] + h * acc
-            for a in range(k):
-                for j in range(r):
-                    acc = 0.0
-                    for c in range(s + 1):
-                        acc += DP5_A[s, c] * stage_t[c, a, j]
-                    t_tmp[a, j] = tangents[a, j] + h * acc
+            _combine(y, h, DP5_A[s], stage_y, s + 1, acc_y, y_tmp)
+            _combine(flat, h, DP5_A[s], flat_stages, s + 1, acc_t, flat_tmp)
             _augmented_field(
-                y_tmp, t_tmp, param, drive, eps, system, loop, stage_y[s + 1], stage_t[s + 1]
+                y_tmp, t_tmp, param, drive, eps, system, loop, carried, stage_y[s + 1],
+                stage_t[s + 1],
             )
-        for j in range(m):
-            acc = 0.0
-            for c in range(6):
-                acc += DP5_B[c] * stage_y[c, j]
-            y[j] += h * acc
-        for a in range(k):
-            for j in range(r):
-                acc = 0.0
-                for c in range(6):
-                    acc += DP5_B[c] * stage_t[c, a, j]
-                tangents[a, j] += h * acc
-        _augmented_field(y, tangents, param, drive, eps, system, loop, stage_y[0], stage_t[0])
+        _combine(y, h, DP5_B, stage_y, 6, acc_y, y)
+        _combine(flat, h, DP5_B, flat_stages, 6, acc_t, flat)
+        _augmented_field(
+            y, tangents, param, drive, eps, system, loop, carried, stage_y[0], stage_t[0]
+        )
         value, where = hermite_interior_minimum(
             w_start, slope_start * h, y[w_index], stage_y[0, w_index] * h
         )

@@ -88,8 +88,8 @@ def slip_segment(
         raise ValueError(f"no sensitivity {param} for a {system.drive_mode}-driven string")
     m = x0.size
     y = kernel_state(system, x0, point)
-    tangents = np.zeros((m + 1, m))
-    tangents[:m, :m] = np.eye(m)
+    tangents = np.zeros((m, m + 1))  # columns: dx/dx0, then dx/d(command)
+    tangents[:, :m] = np.eye(m)
     n_steps = max(1, math.ceil(duration / min(max_step, system.stable_step)))
     # the drive: the torque ``ups``, or the setpoint's ramp (none: it holds on an orbit)
     drive = point.ups if isinstance(point, OperatingPoint) else 0.0
@@ -100,7 +100,7 @@ def slip_segment(
     if not np.all(np.isfinite(y)):
         raise ArithmeticError("the slip segment diverged")
     return SlipSegment(
-        system.reduced(y).copy(), tangents[:m].T.copy(), tangents[m].copy(),
+        system.reduced(y).copy(), tangents[:, :m].copy(), tangents[:, m].copy(),
         float(system.bit_angle(y)), float(minimum),
     )
 
