@@ -53,6 +53,7 @@ from .segments import (
     OrbitSegment,
     PeriodicOrbit,
     SlipSegment,
+    orbit_step,
     saltation_matrix,
     section_multipliers,
     slip_field,
@@ -165,6 +166,7 @@ class StickSlipProblem:
         self.system = system
         self.path = path
         self.options = options or OrbitOptions()
+        self.step = orbit_step(system, self.options.max_step)
         self.stick = stick_flow(system)
         self.layout = system.layout
         self.m = self.layout.reduced_size
@@ -188,7 +190,7 @@ class StickSlipProblem:
         point = self.path.point(p)
         x0 = self.section_state(u)
         slip = slip_segment(
-            self.system, x0, float(u[self.k]), point, self.path.param_code, self.options.max_step
+            self.system, x0, float(u[self.k]), point, self.path.param_code, self.step
         )
         stop = self.layout.stick_part(slip.end)
         stick_time = float(u[self.k + 1])
@@ -333,6 +335,7 @@ class TorsionalProblem:
         self.system = system
         self.path = path
         self.options = options or OrbitOptions()
+        self.step = orbit_step(system, self.options.max_step)
         self.layout = system.layout
         self.m = self.layout.reduced_size  # u[m] is the period
         self._last: _TorsionalEvaluation | None = None
@@ -348,7 +351,7 @@ class TorsionalProblem:
             return last
         slip = slip_segment(
             self.system, u[: self.m], float(u[self.m]), self.path.point(p), self.path.param_code,
-            self.options.max_step,
+            self.step,
         )
         evaluation = _TorsionalEvaluation(u.copy(), p, slip)
         self._last = evaluation
