@@ -43,6 +43,14 @@ PARAM_UPS = 1
 PARAM_EPS = 2
 PARAM_SETPOINT = 3  # the speed loop's setpoint (a constant state in an orbit)
 
+# the Dormand-Prince tableau of :mod:`.kernel` as scalars (row s of DP5_A: stage s + 2)
+_A21 = float(DP5_A[0, 0])
+_A31, _A32 = float(DP5_A[1, 0]), float(DP5_A[1, 1])
+_A41, _A42, _A43 = (float(c) for c in DP5_A[2, :3])
+_A51, _A52, _A53, _A54 = (float(c) for c in DP5_A[3, :4])
+_A61, _A62, _A63, _A64, _A65 = (float(c) for c in DP5_A[4])
+_B1, _B3, _B4, _B5, _B6 = (float(DP5_B[i]) for i in (0, 2, 3, 4, 5))  # DP5_B[1] is 0
+
 
 @jit
 def _tangent_field(
@@ -150,22 +158,33 @@ def _augmented_field(
 
 
 @jit
-def _combine(
-    base: FloatArray, h: float, weights: FloatArray, stages: FloatArray, count: int,
-    acc: FloatArray, out: FloatArray,
-) -> None:
-    """``out = base + h sum_{c < count} weights[c] stages[c]`` over flat arrays, the sum
-    accumulated stage by stage (``acc`` is scratch space)."""
-    size = base.size
-    for j in range(size):
-        acc[j] = 0.0
-    for c in range(count):
-        weight = weights[c]
-        stage = stages[c]
-        for j in range(size):
-            acc[j] += weight * stage[j]
-    for j in range(size):
-        out[j] = base[j] + h * acc[j]
+def _stage_state(base: FloatArray, h: float, stage: int, k: FloatArray, out: FloatArray) -> None:
+    """``out = base + h sum_c DP5_A[stage - 2, c] k[c]``, the argument of Runge-Kutta stage
+    ``stage`` (2 to 6), or with ``stage = 7`` the step's result (weights ``DP5_B``), over flat
+    arrays in one pass (the sums in the order of :func:`.kernel.rk_step`)."""
+    k1, k2, k3, k4, k5, k6 = k[0], k[1], k[2], k[3], k[4], k[5]
+    if stage == 2:
+        for j in range(base.size):
+            out[j] = base[j] + h * (_A21 * k1[j])
+    elif stage == 3:
+        for j in range(base.size):
+            out[j] = base[j] + h * (_A31 * k1[j] + _A32 * k2[j])
+    elif stage == 4:
+        for j in range(base.size):
+            out[j] = base[j] + h * (_A41 * k1[j] + _A42 * k2[j] + _A43 * k3[j])
+    elif stage == 5:
+        for j in range(base.size):
+            out[j] = base[j] + h * (_A51 * k1[j] + _A52 * k2[j] + _A53 * k3[j] + _A54 * k4[j])
+    elif stage == 6:
+        for j in range(base.size):
+            out[j] = base[j] + h * (
+                _A61 * k1[j] + _A62 * k2[j] + _A63 * k3[j] + _A64 * k4[j] + _A65 * k5[j]
+            )
+    else:
+        for j in range(base.size):
+            out[j] = base[j] + h * (
+                _B1 * k1[j] + _B3 * k3[j] + _B4 * k4[j] + _B5 * k5[j] + _B6 * k6[j]
+            )
 
 
 @jit
@@ -200,8 +219,6 @@ def slip_flow(
     stage_t = np.empty((7, r, k))
     y_tmp = np.empty(m)
     t_tmp = np.empty((r, k))
-    acc_y = np.empty(m)
-    acc_t = np.empty(r * k)
     carried = np.empty(k)
     flat = tangents.reshape(r * k)
     flat_tmp = t_tmp.reshape(r * k)
@@ -216,14 +233,14 @@ def slip_flow(
         w_start = y[w_index]
         slope_start = stage_y[0, w_index]
         for s in range(5):
-            _combine(y, h, DP5_A[s], stage_y, s + 1, acc_y, y_tmp)
-            _combine(flat, h, DP5_A[s], flat_stages, s + 1, acc_t, flat_tmp)
+            _stage_state(y, h, s + 2, stage_y, y_tmp)
+            _stage_state(flat, h, s + 2, flat_stages, flat_tmp)
             _augmented_field(
                 y_tmp, t_tmp, param, drive, eps, system, loop, carried, stage_y[s + 1],
                 stage_t[s + 1],
             )
-        _combine(y, h, DP5_B, stage_y, 6, acc_y, y)
-        _combine(flat, h, DP5_B, flat_stages, 6, acc_t, flat)
+        _stage_state(y, h, 7, stage_y, y)
+        _stage_state(flat, h, 7, flat_stages, flat)
         _augmented_field(
             y, tangents, param, drive, eps, system, loop, carried, stage_y[0], stage_t[0]
         )
