@@ -50,7 +50,7 @@ from drillstring_twin.model.equilibria import hopf_test, sticking_exists
 
 FIG4_UPS = 129.42
 PAPER_POINTS = ((235.0, 168.0), (300.0, 215.0), (368.0, 246.0))  # P1-P3 of Fig. 8, n = 10
-SHIPPED_PIPES = (1, 2, 5, 10, 20, 40)
+SHIPPED_PIPES = (1, 2, 5, 10, 20, 40, 100)
 
 
 def _closed_only(n: int, eps_range: tuple[float, float] = (150.0, 400.0)) -> Boundaries:
@@ -377,15 +377,17 @@ def test_paper_points_are_tristable_and_each_attractor_is_reached(
             assert reached_attractor(system, point, state) == label
 
 
+@pytest.mark.parametrize("left_out", [10, 40])
 def test_interpolation_error_against_a_directly_computed_file(
-    shipped: dict[int, Boundaries],
+    shipped: dict[int, Boundaries], left_out: int
 ) -> None:
     from drillstring_twin.analysis.boundaries import interpolation_error
 
-    estimate = interpolate_boundaries([shipped[n] for n in SHIPPED_PIPES if n != 10], 10)
+    others = [shipped[n] for n in SHIPPED_PIPES if n != left_out]
+    estimate = interpolate_boundaries(others, left_out)
     assert estimate.interpolation is not None
     bound = estimate.interpolation.error_bound_ups
-    measured = interpolation_error(estimate, shipped[10])
+    measured = interpolation_error(estimate, shipped[left_out])
     assert bound is not None and np.isfinite(measured)
     assert measured <= bound
 
