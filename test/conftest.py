@@ -31,6 +31,9 @@ import pytest
 
 # Before anything can import rclpy: Jazzy's default discovery range is the subnet.
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+# Before numpy loads: one OpenBLAS thread, as the package sets for the command line and the
+# nodes (drillstring_twin/__init__.py), which the tests would otherwise import after numpy.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 # Domain ids 1..101 (the range whose ports stay clear of the ephemeral ones), without the
 # default 42 that ./run.sh and interactive sessions use.
