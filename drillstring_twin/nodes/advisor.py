@@ -30,7 +30,6 @@ checked by :class:`~.parameters.ParameterGate`.
 
 from __future__ import annotations
 
-import gc
 import math
 import sys
 import time
@@ -39,16 +38,13 @@ from collections.abc import Mapping
 from dataclasses import replace
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.utilities import try_shutdown
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 
@@ -69,7 +65,7 @@ from drillstring_twin.analysis.twin_inputs import (
     PipeCountTracker,
     published_drive_mode,
 )
-from drillstring_twin.model import ParameterError, Regime
+from drillstring_twin.model import Regime
 from drillstring_twin.model.pipes import DiskNamesError
 from drillstring_twin.output import write_json
 
@@ -94,7 +90,7 @@ from .interface import (
 )
 from .parameter_spec import ParameterValue
 from .parameters import ParameterGate
-from .runtime import spin_until_shutdown
+from .runtime import run_node
 
 HEARTBEAT_PERIOD_S = 1.0
 """Wall-clock period of the advisory heartbeat."""
@@ -542,39 +538,9 @@ class AdvisorNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Console script ``advisor``: run the node until SIGINT.
-
-    Exit codes: 0 on a clean exit, 2 for bad arguments or parameters (a message, no
-    traceback), 130 when interrupted during start-up."""
-    try:
-        rclpy.init(args=args)
-    except RuntimeError as error:  # rclpy's RCLError: the ROS arguments do not parse
-        print(
-            f"{ADVISOR_NODE_NAME}: invalid arguments: {error}\n(every -p NAME:=VALUE needs "
-            "a value; see --ros-args --help)", file=sys.stderr,
-        )
-        return 2
-    try:
-        node = AdvisorNode()
-    except (
-        ParameterError, InvalidParameterValueException, InvalidParameterTypeException,
-    ) as error:
-        print(f"{ADVISOR_NODE_NAME}: invalid parameters: {error}", file=sys.stderr)
-        try_shutdown()
-        return 2
-    except KeyboardInterrupt:
-        try_shutdown()
-        return 130
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    gc.freeze()  # what start-up made lives on: later collections need not scan it
-    try:
-        spin_until_shutdown(executor, node)
-    finally:
-        node.report()
-        node.destroy_node()
-        try_shutdown()
-    return 0
+    """Console script ``advisor``: run the node until SIGINT (exit codes:
+    :func:`~.runtime.run_node`)."""
+    return run_node(ADVISOR_NODE_NAME, args, AdvisorNode)
 
 
 if __name__ == "__main__":

@@ -29,7 +29,6 @@ from pathlib import Path
 from typing import Any
 
 import foxglove
-import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray
 from foxglove.channels import CompressedImageChannel
@@ -37,11 +36,9 @@ from foxglove.messages import CompressedImage, Timestamp
 from geometry_msgs.msg import WrenchStamped
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.utilities import try_shutdown
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
@@ -72,7 +69,7 @@ from .interface import (
 from .live_view_map import LiveMap, MapSettings
 from .parameter_spec import Apply, ParameterSpec, ParameterValue
 from .parameters import ParameterGate
-from .runtime import spin_until_shutdown
+from .runtime import run_node
 
 LIVE_VIEW_NODE_NAME = "drillstring_live_view"
 SERVER_NAME = "drillstring_twin"
@@ -200,10 +197,16 @@ class LiveViewNode(Node):
         self._heard: set[str] = set()  # command topics heard from (else: the twin's report)
 
         self._foxglove = foxglove.Context()
-        self.server = foxglove.start_server(  # RuntimeError if it cannot bind
-            name=SERVER_NAME, host=self.config.host, port=self.config.port,
-            capabilities=[foxglove.Capability.Time], context=self._foxglove,
-        )
+        try:
+            self.server = foxglove.start_server(
+                name=SERVER_NAME, host=self.config.host, port=self.config.port,
+                capabilities=[foxglove.Capability.Time], context=self._foxglove,
+            )
+        except RuntimeError as error:  # FoxgloveError: the address or port is not usable
+            raise ParameterError(
+                f"cannot start the WebSocket server on {self.config.host}:{self.config.port}: "
+                f"{error}"
+            ) from None
         self._json = {
             spec.topic: foxglove.Channel(
                 spec.topic, context=self._foxglove, message_encoding="json",
@@ -448,40 +451,10 @@ def _number(text: str | None) -> float:
 
 
 def main(args: list[str] | None = None) -> int:
-    """Console script ``live_view``: run the node until SIGINT.
+    """Console script ``live_view``: run the node until SIGINT (exit codes:
+    :func:`~.runtime.run_node`; a server that cannot start is a refused parameter)."""
+    return run_node(LIVE_VIEW_NODE_NAME, args, LiveViewNode)
 
-    Exit codes: 0 on a clean exit, 2 for bad arguments or parameters or a server that
-    cannot start (a message, no traceback), 130 when interrupted during start-up."""
-    try:
-        rclpy.init(args=args)
-    except RuntimeError as error:
-        print(f"{LIVE_VIEW_NODE_NAME}: invalid arguments: {error}", file=sys.stderr)
-        return 2
-    try:
-        node = LiveViewNode()
-    except (
-        ParameterError, InvalidParameterValueException, InvalidParameterTypeException,
-    ) as error:
-        print(f"{LIVE_VIEW_NODE_NAME}: invalid parameters: {error}", file=sys.stderr)
-        try_shutdown()
-        return 2
-    except RuntimeError as error:  # FoxgloveError: the server could not bind
-        print(f"{LIVE_VIEW_NODE_NAME}: cannot start the WebSocket server: {error}",
-              file=sys.stderr)
-        try_shutdown()
-        return 2
-    except KeyboardInterrupt:
-        try_shutdown()
-        return 130
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        spin_until_shutdown(executor, node)
-    finally:
-        node.report()
-        node.destroy_node()
-        try_shutdown()
-    return 0
 
 if __name__ == "__main__":
     sys.exit(main(sys.argv))

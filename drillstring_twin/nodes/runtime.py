@@ -2,10 +2,20 @@
 
 from __future__ import annotations
 
+import gc
+import sys
 from collections.abc import Callable
 
-from rclpy.executors import Executor, ExternalShutdownException
+import rclpy
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.utilities import try_shutdown
+
+from drillstring_twin.model import ParameterError
+
+EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
 
 
 def spin_until_shutdown(
@@ -29,3 +39,40 @@ def spin_until_shutdown(
     except RuntimeError:
         if node.context.ok():
             raise
+
+
+def run_node(name: str, args: list[str] | None, create: Callable[[], Node]) -> int:
+    """A console script's life: ``rclpy.init``, ``create()`` the node, spin it until
+    SIGINT, then its ``report()`` (if it has one), destroy it and shut down.
+
+    Exit codes: 0 on a clean exit; 2 for arguments rclpy cannot parse or parameters the
+    node refuses (ParameterError, or rclpy's type and range errors: one message, no
+    traceback); 130 when interrupted during start-up."""
+    try:
+        rclpy.init(args=args)
+    except RuntimeError as error:  # rclpy's RCLError: the ROS arguments do not parse
+        print(f"{name}: invalid arguments: {error}\n(every -p NAME:=VALUE needs a value; see "
+              "--ros-args --help)", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        node = create()
+    except (ParameterError, InvalidParameterValueException,
+            InvalidParameterTypeException) as error:
+        print(f"{name}: invalid parameters: {error}", file=sys.stderr)
+        try_shutdown()
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        try_shutdown()
+        return EXIT_INTERRUPTED
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    gc.freeze()  # what start-up made lives on: later collections need not scan it
+    try:
+        spin_until_shutdown(executor, node)
+    finally:
+        report = getattr(node, "report", None)
+        if callable(report):
+            report()
+        node.destroy_node()
+        try_shutdown()
+    return 0
