@@ -24,7 +24,11 @@ fi
 # .venv/bin/pytest, not `python -m pytest`: the source tree is then not on sys.path and
 # the tests import the package that bootstrap installed.
 status=0
-"$VIRTUAL_ENV/bin/pytest" -q test --cov --cov-config=.coveragerc --cov-report=term-missing \
+# Two worker processes (pytest-xdist), one per core: much of the suite waits on ROS
+# messages, subprocesses and sockets (10:48 -> 7:15 of wall time). Each test module claims
+# its own ROS_DOMAIN_ID (test/conftest.py), so the workers never see each other's nodes.
+# `./test.sh -n 0` runs everything in one process.
+"$VIRTUAL_ENV/bin/pytest" -q test -n 2 --cov --cov-config=.coveragerc --cov-report=term-missing \
     "${coverage_floor[@]}" "$@" || status=$?
 if [ "$status" -eq 5 ]; then
     echo "test.sh: pytest collected no tests; that is a failure" >&2
