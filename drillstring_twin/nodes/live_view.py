@@ -187,7 +187,6 @@ class LiveViewNode(Node):
         self.commands = channels.Commands()
         self.time_ns = 0
         self.forwarded = 0
-        self.maps_published = 0
         self.rejected = 0
         self._wob_n = math.nan  # of the latest bit_torque
         self._last_png: bytes | None = None
@@ -406,6 +405,7 @@ class LiveViewNode(Node):
             self._publish_map()
 
     def _publish_map(self) -> None:
+        """Send the last drawing (again), if a viewer subscribes to the map."""
         if self._last_png is None or not self._map_channel.has_sinks():
             return
         sec, nsec = divmod(self.time_ns, 1_000_000_000)
@@ -414,7 +414,6 @@ class LiveViewNode(Node):
                             data=self._last_png, format="png"),
             log_time=self.time_ns,
         )
-        self.maps_published += 1
 
     def _heartbeat(self) -> None:
         self._log(channels.COMMANDS_CHANNEL,
