@@ -28,11 +28,11 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
-import math
 import time
 from collections.abc import Callable
 
 import numpy as np
+from bench_speed_orbits import cpu_seconds
 
 from drillstring_twin.analysis.bifurcation import bifurcation_diagram
 from drillstring_twin.analysis.periodic import (
@@ -53,17 +53,6 @@ DIAGRAM_GOAL = 30.0
 def _load() -> str:
     one, five, fifteen = os.getloadavg()
     return f"load average {one:.2f} {five:.2f} {fifteen:.2f} on {os.cpu_count()} cores"
-
-
-def cpu_seconds(task: Callable[[], object], repeat: int) -> float:
-    """Best CPU time of ``repeat`` runs of ``task`` (after one warm-up run)."""
-    task()
-    best = math.inf
-    for _ in range(repeat):
-        start = time.process_time()
-        task()
-        best = min(best, time.process_time() - start)
-    return best
 
 
 def _shooting(problem: StickSlipProblem, u: np.ndarray, p: float) -> Callable[[], object]:

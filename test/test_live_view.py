@@ -215,7 +215,8 @@ def test_the_channels_carry_what_the_twin_published_on_its_time_axis(ros: Harnes
     assert ros.client.channels[channels.MAP_CHANNEL]["schemaName"] == "foxglove.CompressedImage"
     assert ros.client.channels[channels.SPEED_CHANNEL]["encoding"] == "json"
     ros.client.subscribe_all()
-    ros.spin_for(0.3)  # the subscription reaches the server
+    ros.wait(lambda: ros.view.viewed(channels.SPEED_CHANNEL)
+             and ros.view.viewed(channels.TORQUE_CHANNEL))  # (samples only go to viewers)
     for _ in range(4):  # step, then let the view forward the sample the twin stands in
         ros.step(10)
         last = max(ros.joint_states)

@@ -41,10 +41,8 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 
@@ -91,6 +89,7 @@ from .interface import (
 from .parameter_spec import ParameterValue
 from .parameters import ParameterGate
 from .runtime import run_node
+from .sampling import LatestSamples
 
 HEARTBEAT_PERIOD_S = 1.0
 """Wall-clock period of the advisory heartbeat."""
@@ -106,19 +105,9 @@ PIPE_COUNT_WINDOW = 20
 """joint_states samples within which a return to the previous pipe count means the names
 alternate (two twins on one topic), and that must agree to end it (:class:`PipeCountTracker`)."""
 
-PIPE_COUNT_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.BEST_EFFORT,
-    durability=DurabilityPolicy.VOLATILE,
-)
-"""joint_states is read only for its names and stamp: the latest sample is enough (best
-effort is served by the simulator's reliable publisher)."""
-
 SAMPLE_PERIOD_S = 0.05
-"""Wall seconds between reads of the latest joint_states sample. The subscription lives
-on a helper node whose executor is only polled at this period, so the kHz stream (at high
-real-time factors) wakes nothing in between: DDS keeps the latest sample."""
+"""Wall seconds between reads of the latest joint_states sample (:mod:`.sampling`): the
+names and stamp, and the state for the look-ahead; the latest sample is enough."""
 
 def model_status_values(message: DiagnosticArray) -> tuple[dict[str, str], str] | None:
     """The last ``<simulator>: model parameters`` status of a /diagnostics message, as
@@ -179,15 +168,8 @@ class AdvisorNode(Node):
         self.create_subscription(
             DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, DIAGNOSTICS_QOS
         )
-        self._sampler = Node(
-            f"_{self.get_name()}_joint_states", context=self.context,
-            namespace=self.get_namespace(), start_parameter_services=False,
-        )
-        self._sampler.create_subscription(
-            JointState, JOINT_STATES_TOPIC, self._on_joint_states, PIPE_COUNT_QOS
-        )
-        self._sampler_executor = SingleThreadedExecutor(context=self.context)
-        self._sampler_executor.add_node(self._sampler)
+        self._samples = LatestSamples(self, "joint_states")
+        self._samples.subscribe(JointState, JOINT_STATES_TOPIC, self._on_joint_states)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(SAMPLE_PERIOD_S, self._read_joint_states, clock=steady)
         self.create_timer(HEARTBEAT_PERIOD_S, self._heartbeat, clock=steady)
@@ -296,8 +278,8 @@ class AdvisorNode(Node):
         self.changed()
 
     def _read_joint_states(self) -> None:
-        self._sampler_executor.spin_once(timeout_sec=0.0)
-        publishers = self._sampler.count_publishers(JOINT_STATES_TOPIC)
+        self._samples.poll()
+        publishers = self._samples.node.count_publishers(JOINT_STATES_TOPIC)
         if self.pipes.set_publishers(publishers):
             if publishers > 1:
                 self._logger.warning(f"{publishers} publishers on {JOINT_STATES_TOPIC}")
@@ -307,8 +289,7 @@ class AdvisorNode(Node):
         """Destroy the joint_states helper node too (and stop the look-ahead's worker)."""
         if self._lookahead is not None:
             self._lookahead.stop()
-        self._sampler_executor.shutdown(timeout_sec=1.0)
-        self._sampler.destroy_node()
+        self._samples.destroy()
         super().destroy_node()  # type: ignore[no-untyped-call]
 
     def _on_joint_states(self, message: JointState) -> None:

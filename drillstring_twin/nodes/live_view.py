@@ -14,8 +14,8 @@ twin's time axis.
 It owns no physics: it converts and forwards. ``joint_states``, ``bit_torque`` and
 ``/clock`` arrive at the twin's step rate (kHz at high real-time factors), so they are read
 as the advisor reads ``joint_states``: a hidden helper node keeps the latest sample of each
-(best effort, keep last 1) and is polled ``state_rate_hz`` times per wall second; each
-sample forwarded is one the twin published, unchanged.
+(:mod:`.sampling`) and is polled ``state_rate_hz`` times per wall second; each sample
+forwarded is one the twin published, unchanged.
 """
 
 from __future__ import annotations
@@ -36,9 +36,7 @@ from foxglove.messages import CompressedImage, Timestamp
 from geometry_msgs.msg import WrenchStamped
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
@@ -70,6 +68,7 @@ from .live_view_map import LiveMap, MapSettings
 from .parameter_spec import Apply, ParameterSpec, ParameterValue
 from .parameters import ParameterGate
 from .runtime import run_node
+from .sampling import LatestSamples
 
 LIVE_VIEW_NODE_NAME = "drillstring_live_view"
 SERVER_NAME = "drillstring_twin"
@@ -78,13 +77,6 @@ HEARTBEAT_PERIOD_S = 1.0
 that a viewer that connects late sees them."""
 REGIME_STATUS_NAME = "regime"
 
-LATEST_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT
-)
-"""The fast streams: only the newest sample waits (a reliable publisher serves it)."""
-PREDICTION_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE
-)
 
 
 def _start_up(name: str, default: ParameterValue, unit: str, description: str,
@@ -222,24 +214,15 @@ class LiveViewNode(Node):
         self.create_subscription(String, REGIME_TOPIC, self._on_regime, LATCHED_QOS)
         self.create_subscription(DiagnosticArray, ADVISORY_TOPIC, self._on_advisory, LATCHED_QOS)
         self.create_subscription(
-            DiagnosticArray, PREDICTION_TOPIC, self._on_prediction, PREDICTION_QOS
+            DiagnosticArray, PREDICTION_TOPIC, self._on_prediction, DIAGNOSTICS_QOS
         )
         self.create_subscription(
             DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, DIAGNOSTICS_QOS
         )
-        self._sampler = Node(
-            f"_{self.get_name()}_samples", context=self.context,
-            namespace=self.get_namespace(), start_parameter_services=False,
-        )
-        self._sampler.create_subscription(
-            JointState, JOINT_STATES_TOPIC, self._on_joint_states, LATEST_QOS
-        )
-        self._sampler.create_subscription(
-            WrenchStamped, BIT_TORQUE_TOPIC, self._on_bit_torque, LATEST_QOS
-        )
-        self._sampler.create_subscription(ClockMsg, CLOCK_TOPIC, self._on_clock, LATEST_QOS)
-        self._sampler_executor = SingleThreadedExecutor(context=self.context)
-        self._sampler_executor.add_node(self._sampler)
+        self._samples = LatestSamples(self, "samples")
+        self._samples.subscribe(JointState, JOINT_STATES_TOPIC, self._on_joint_states)
+        self._samples.subscribe(WrenchStamped, BIT_TORQUE_TOPIC, self._on_bit_torque)
+        self._samples.subscribe(ClockMsg, CLOCK_TOPIC, self._on_clock)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(self.config.state_period_s, self._read_samples, clock=steady)
         self.create_timer(self.config.map_settings.min_interval_s, self._draw_map, clock=steady)
@@ -248,6 +231,11 @@ class LiveViewNode(Node):
             f"Foxglove WebSocket server on ws://{self.config.host}:{self.server.port} "
             f"(open it in Foxglove or Lichtblick: 'Open connection', Foxglove WebSocket)"
         )
+
+    def viewed(self, topic: str) -> bool:
+        """Whether a viewer subscribes to the channel ``topic``."""
+        channel = self._map_channel if topic == channels.MAP_CHANNEL else self._json[topic]
+        return bool(channel.has_sinks())
 
     def _log(self, topic: str, payload: Callable[[], channels.Payload],
              time_ns: int | None = None) -> bool:
@@ -264,8 +252,7 @@ class LiveViewNode(Node):
         """Take the newest sample of each fast stream, then send the time, the commands and
         what the slow streams left waiting (at most once per tick: a command stream of 80 a
         second is shown at this rate, its latest value always)."""
-        for _ in range(3):  # one callback per stream at most: each keeps one sample
-            self._sampler_executor.spin_once(timeout_sec=0.0)
+        self._samples.poll()
         if self.time_ns > self._broadcast_ns:
             self._broadcast_ns = self.time_ns
             self.server.broadcast_time(self.time_ns)
@@ -434,8 +421,7 @@ class LiveViewNode(Node):
     def destroy_node(self) -> None:
         """Stop the server and the helper node too."""
         self.server.stop()
-        self._sampler_executor.shutdown(timeout_sec=1.0)
-        self._sampler.destroy_node()
+        self._samples.destroy()
         super().destroy_node()  # type: ignore[no-untyped-call]
 
 
