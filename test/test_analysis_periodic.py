@@ -282,7 +282,7 @@ def test_reproduce_fails_when_a_value_is_off(
     table = capsys.readouterr().out
     assert "GR-SL" in table and "FAIL" not in table
     shifted = dict(FIG4.checked, F2=FIG4.checked["F2"] * 1.02)
-    wrong = PaperCase(FIG4.figure, 1, "eps", 129.42, FIG4.bounds, shifted, FIG4.reported)
+    wrong = PaperCase(FIG4.figure, 1, "eps", 129.42, FIG4.bounds, shifted, FIG4.unstable)
     monkeypatch.setattr(analysis_cli, "PAPER_CASES", (wrong,))
     assert args.func(args) == 1
     assert "FAIL" in capsys.readouterr().out

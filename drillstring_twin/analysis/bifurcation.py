@@ -20,6 +20,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.optimize import linear_sum_assignment
 
 from ..model import DrillString, HybridState, ParameterError, equilibrium_branch
 from ..output import save_figure
@@ -31,12 +32,13 @@ from .periodic import (
     OrbitPath,
     Seed,
     SpeedSweepParameter,
+    StickSlipProblem,
     SweepParameter,
     grazing_point,
     grazing_seed,
     simulation_seed,
     stable_fold,
-    stick_slip_branch,
+    stick_slip_family,
     torsional_branch,
 )
 from .progress import ProgressCallback, Stages
@@ -73,6 +75,7 @@ class DiagramBranch:
     stable: NDArray[np.bool_]
     message: str = ""
     peak: FloatArray | None = None  # peak bit speed per point, where computed
+    stick_phases: int | None = None  # stick phases per period of a stick-slip branch
 
 
 @dataclass(frozen=True)
@@ -131,6 +134,7 @@ class BifurcationDiagram:
                 {
                     "name": b.name,
                     "message": b.message,
+                    **({} if b.stick_phases is None else {"stick_phases": b.stick_phases}),
                     "points": [
                         {"param": float(x), "measure": float(y), "stable": bool(s)}
                         for x, y, s in zip(b.param, b.measure, b.stable, strict=True)
@@ -150,13 +154,14 @@ class BifurcationDiagram:
         }
 
 
-def _periodic_branch(name: str, branch: Branch) -> DiagramBranch:
+def _periodic_branch(name: str, branch: Branch, stick_phases: int | None) -> DiagramBranch:
     return DiagramBranch(
         name,
         branch.params,
         branch.monitor("measure") if branch.points else np.zeros(0),
         np.array([bool(p.stable) for p in branch.points], dtype=bool),
         branch.message,
+        stick_phases=stick_phases,
     )
 
 
@@ -305,12 +310,23 @@ def _stick_slip(
     orbit_options: OrbitOptions | None,
     progress: Progress | None,
 ) -> None:
-    """One stick-slip branch, named ``stick_slip``, ``stick_slip_2``, ... in order."""
-    branch, _ = stick_slip_branch(
-        system, path, window, start, orbit_options=orbit_options, progress=progress
+    """One family of stick-slip cycles through its segment-sequence changes
+    (:func:`~.periodic.stick_slip_family`), named ``stick_slip``, ``stick_slip_2``, ... in
+    order; its later pieces are ``<name>/2``, ``<name>/3``, ... with their stick phases per
+    period."""
+    family = stick_slip_family(
+        StickSlipProblem(system, path, orbit_options), start, window, progress=progress
     )
-    count = sum(name.startswith("stick_slip") for name in diagram.continuation_branches)
-    record_periodic(diagram, "stick_slip" if count == 0 else f"stick_slip_{count + 1}", branch)
+    count = sum(
+        name.startswith("stick_slip") and "/" not in name
+        for name in diagram.continuation_branches
+    )
+    name = "stick_slip" if count == 0 else f"stick_slip_{count + 1}"
+    for index, piece in enumerate(family.pieces):
+        piece_name = name if index == 0 else f"{name}/{index + 1}"
+        record_periodic(diagram, piece_name, piece.branch, piece.problem.stick_phases)
+    if family.message != family.pieces[-1].branch.message:
+        diagram.messages.append(f"{name}: {family.message}")
 
 
 def _on_known_branch(diagram: BifurcationDiagram, seed: Seed, tolerance: float = 1e-2) -> bool:
@@ -347,10 +363,13 @@ def _simulated(
     return None
 
 
-def record_periodic(diagram: BifurcationDiagram, name: str, branch: Branch) -> None:
-    """Add a periodic branch, its special points and its messages to ``diagram``."""
+def record_periodic(
+    diagram: BifurcationDiagram, name: str, branch: Branch, stick_phases: int | None = None
+) -> None:
+    """Add a periodic branch (of cycles with ``stick_phases`` stick phases per period), its
+    special points and its messages to ``diagram``."""
     diagram.continuation_branches[name] = branch
-    diagram.branches.append(_periodic_branch(name, branch))
+    diagram.branches.append(_periodic_branch(name, branch, stick_phases))
     points = _periodic_points(name, branch)
     if name != "torsional":
         # GR-SL is where both periodic branches meet: keep one record of it
@@ -430,7 +449,8 @@ class PaperCase:
     fixed: float
     bounds: tuple[float, float]
     checked: dict[str, float]  # H, F1, BEB, F2, GR-SL: within 1 % (MODEL_NOTES.md)
-    reported: dict[str, tuple[float, ...]]  # points on unstable branches, shown only
+    unstable: dict[str, tuple[float, ...]]  # TR and other folds, on unstable branches
+    may_be_absent: tuple[float, ...] = ()  # of ``unstable``: shown absent if not found
 
 
 PAPER_CASES = (
@@ -443,6 +463,7 @@ PAPER_CASES = (
         "Fig. 6", 10, "eps", 140.0, (150.0, 230.0),
         {"H": 199.32, "F1": 202.34, "BEB": 175.0, "F2": 199.25, "GR-SL": 178.85},
         {"TR": (198.87, 196.07, 180.83, 178.94), "F": (177.78,)},
+        may_be_absent=(177.78,),
     ),
     PaperCase(
         "Fig. 7", 10, "ups", 180.0, (115.0, 150.0),
@@ -452,12 +473,66 @@ PAPER_CASES = (
 )
 """The targets of MODEL_NOTES.md (the paper's Section 4)."""
 
+PRIMARY_BRANCHES = ("rotation", "sticking", "torsional", "stick_slip")
+"""The branches the checked points H, F1, BEB, F2 and GR-SL are read from."""
+
+MATCH_WINDOW = 0.05
+"""A paper value on an unstable branch is matched to a computed point within this
+(relative) distance at most."""
+
 
 def checked_value(diagram: BifurcationDiagram, kind: str) -> float | None:
     """The computed value compared with the paper for one of H, F1, BEB, F2, GR-SL (the
-    BEB of the equilibria; the first point of the type otherwise)."""
+    BEB of the equilibria; otherwise the first point of the type on the equilibria, the
+    torsional branch or the first stick-slip branch)."""
     candidates = [
         p for p in diagram.points
-        if p.type == kind and (kind != "BEB" or p.branch == "sticking")
+        if p.type == kind and p.branch in PRIMARY_BRANCHES
+        and (kind != "BEB" or p.branch == "sticking")
     ]
     return candidates[0].value if candidates else None
+
+
+class Match(NamedTuple):
+    """A paper value on an unstable branch and the computed point matched to it."""
+
+    paper: float
+    point: DiagramPoint | None  # None: no point of the type within MATCH_WINDOW
+
+
+def matched_points(diagram: BifurcationDiagram, kind: str, values: Sequence[float]) -> list[Match]:
+    """Each paper value of ``kind`` (TR, or F for folds other than F2) matched one to one to
+    a computed point of that type on a periodic branch within :data:`MATCH_WINDOW`, the
+    assignment with the least sum of relative distances
+    (``scipy.optimize.linear_sum_assignment``)."""
+    f2 = checked_value(diagram, "F2")
+    candidates = [
+        p for p in diagram.points
+        if (p.branch.startswith("stick_slip") or p.branch == "torsional")
+        and (p.type == kind or (kind == "F" and p.type == "F2" and p.value != f2))
+    ]
+    if not values or not candidates:
+        return [Match(value, None) for value in values]
+    distance = np.array([[abs(p.value - v) / v for p in candidates] for v in values])
+    outside = distance > MATCH_WINDOW
+    rows, columns = linear_sum_assignment(np.where(outside, 1e6, distance))
+    chosen = {
+        int(i): candidates[int(j)] for i, j in zip(rows, columns, strict=True) if not outside[i, j]
+    }
+    return [Match(value, chosen.get(i)) for i, value in enumerate(values)]
+
+
+def branch_through(diagram: BifurcationDiagram, value: float) -> list[tuple[str, float, bool]]:
+    """Where the stick-slip branches pass the parameter ``value``: (branch, eq. (9) measure,
+    stable) at each crossing, interpolated between the two points around it."""
+    crossings = []
+    for branch in diagram.branches:
+        if not branch.name.startswith("stick_slip"):
+            continue
+        for k in range(branch.param.size - 1):
+            a, b = float(branch.param[k]), float(branch.param[k + 1])
+            if a != b and min(a, b) <= value <= max(a, b):
+                t = (value - a) / (b - a)
+                level = float(branch.measure[k] + t * (branch.measure[k + 1] - branch.measure[k]))
+                crossings.append((branch.name, level, bool(branch.stable[k])))
+    return crossings

@@ -38,9 +38,12 @@ from ..progress_bar import ProgressDisplay
 from .bifurcation import (
     PAPER_CASES,
     BifurcationDiagram,
+    Match,
     PaperCase,
     bifurcation_diagram,
+    branch_through,
     checked_value,
+    matched_points,
     plot_diagram,
 )
 from .periodic import SpeedPath
@@ -190,21 +193,43 @@ def _print_case(case: PaperCase, diagram: BifurcationDiagram, elapsed: float) ->
             f"  {kind:<6} {paper:>10.2f} {computed:>12.4f} {difference:>+10.2f} %"
             f"   {'ok' if ok else 'FAIL'}"
         )
-    print("  on unstable branches (reported, not checked):")
-    for kind, values in case.reported.items():
-        paper_text = ", ".join(f"{v:.2f}" for v in values) or "none"
-        found = [
-            p.value for p in diagram.points
-            if p.type == kind
-        ]
-        found_text = ", ".join(f"{v:.3f}" for v in sorted(set(found))) or "none"
-        print(f"  {kind:<6} paper: {paper_text}")
-        print(f"  {'':<6} found: {found_text}")
+    print("  on unstable branches:" if any(case.unstable.values()) else
+          "  on unstable branches: none reported")
+    for kind, values in case.unstable.items():
+        for match in matched_points(diagram, kind, values):
+            passed = _print_unstable(case, diagram, kind, match) and passed
     pd = [p.value for p in diagram.points if p.type == "PD"]
     if pd:
         print(f"  PD     paper: none; found: {', '.join(f'{v:.3f}' for v in pd)}")
     print(f"  ({elapsed:.1f} s)")
     return passed
+
+
+def _print_unstable(
+    case: PaperCase, diagram: BifurcationDiagram, kind: str, match: Match
+) -> bool:
+    """One row of the unstable-branch table; whether it passes (within the tolerance, or
+    shown absent where the paper's value may be absent)."""
+    paper, point = match
+    if point is None:
+        if paper in case.may_be_absent:
+            passes = branch_through(diagram, paper)
+            where = "; ".join(
+                f"{name} at M = {level:.4g} ({'stable' if stable else 'unstable'})"
+                for name, level, stable in passes
+            ) or "no stick-slip branch"
+            print(f"  {kind:<6} {paper:>10.2f} {'absent':>12} {'':>11}   ok: no {kind} there; "
+                  f"passing: {where}")
+            return True
+        print(f"  {kind:<6} {paper:>10.2f} {'not found':>12} {'':>11}   FAIL")
+        return False
+    difference = 100.0 * (point.value - paper) / paper
+    ok = abs(difference) <= TOLERANCE_PERCENT
+    print(
+        f"  {kind:<6} {paper:>10.2f} {point.value:>12.4f} {difference:>+10.2f} %"
+        f"   {'ok' if ok else 'FAIL'}  ({point.branch}, M = {point.measure:.4g})"
+    )
+    return ok
 
 
 def _run_reproduce(args: argparse.Namespace) -> int:
@@ -229,7 +254,8 @@ def _run_reproduce(args: argparse.Namespace) -> int:
         print("reproduce: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     verdict = "all within" if all_passed else "NOT all within"
-    print(f"H, F1, BEB, F2, GR-SL: {verdict} {TOLERANCE_PERCENT:g} % of the paper")
+    print(f"the paper's points: {verdict} {TOLERANCE_PERCENT:g} %"
+          + ("" if all_passed else " (see the FAIL rows)"))
     return EXIT_OK if all_passed else EXIT_FAILED
 
 

@@ -3,7 +3,8 @@ the public names of the modules below, in one place.
 
 A periodic orbit is a sequence of (mode, event) segments, as in COCO's hybrid toolbox.
 :mod:`.segments` integrates and records segments, :mod:`.shooting` states the shooting
-problems, :mod:`.branches` seeds and continues branches of orbits, and :mod:`.limits`
+problems, :mod:`.branches` seeds and continues branches of orbits, :mod:`.sequences`
+continues stick-slip families through changes of their segment sequence, and :mod:`.limits`
 finds the stable stick-slip window (F2, GR-SL); :mod:`.speed_limits` the window of a
 speed-driven string at a fixed setpoint.
 """
@@ -40,6 +41,7 @@ from .segments import (
     slip_segment,
     stick_flow,
 )
+from .sequences import Family, FamilyPiece, doubled_seed, stick_slip_family
 from .shooting import (
     CommandPath,
     OrbitPath,
@@ -65,6 +67,8 @@ __all__ = [
     "SPEED_WINDOW_OK",
     "SPEED_WINDOW_PARTIAL",
     "CommandPath",
+    "Family",
+    "FamilyPiece",
     "LinearStickFlow",
     "LoopStickFlow",
     "MotorSaturationError",
@@ -83,6 +87,7 @@ __all__ = [
     "StickSlipProblem",
     "SweepParameter",
     "TorsionalProblem",
+    "doubled_seed",
     "grazing_point",
     "grazing_seed",
     "held_hopf_seed",
@@ -97,6 +102,7 @@ __all__ = [
     "stable_fold",
     "stick_flow",
     "stick_slip_branch",
+    "stick_slip_family",
     "stick_slip_limits",
     "stick_slip_limits_path",
     "torsional_branch",

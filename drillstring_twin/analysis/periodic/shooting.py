@@ -23,6 +23,7 @@ the state come from the model's :class:`~drillstring_twin.model.layout.StateLayo
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -136,21 +137,43 @@ def check_path(system: DrillString, path: OrbitPath) -> None:
 
 # -- shooting problems ----------------------------------------------------------------------
 @dataclass
+class CyclePhase:
+    """One slip-then-stick phase of an evaluated stick-slip cycle."""
+
+    start: FloatArray  # reduced state at its break-away (bit speed 0)
+    slip: SlipSegment
+    stick_end: FloatArray  # stick part of the state at the next break-away
+    stick_propagator: FloatArray
+
+
+@dataclass
 class _StickSlipEvaluation:
     u: FloatArray
     p: float
-    x0: FloatArray
-    slip: SlipSegment
-    stick_end: FloatArray
-    stick_propagator: FloatArray
+    phases: list[CyclePhase]
+
+    @property
+    def x0(self) -> FloatArray:
+        """The section state (the first break-away)."""
+        return self.phases[0].start
 
 
 class StickSlipProblem:
     """Shooting for stick-slip cycles on the break-away section (continuation problem).
 
-    ``u = (z, T1, T2)``: ``z`` is the reduced state at break-away without the bit speed
-    (which is 0), ``T1`` the slip and ``T2`` the stick duration; ``p`` the swept command
+    A cycle has ``stick_phases`` phases ``i = 1..s``, each a forward slip from break-away
+    until the bit stops, then a stick until the reaction reaches break-away again.
+    ``u = (z, T_slip_1, T_stick_1, ..., T_slip_s, T_stick_s)``: ``z`` is the reduced state at
+    the first break-away without the bit speed (which is 0); ``p`` the swept command
     (``path`` a :class:`CommandPath`, or a :class:`SpeedPath` for a speed-driven string).
+    Equations: the bit stops at the end of every slip phase, the reaction reaches
+    break-away at the end of every stick phase but the last, the last returns to ``z``, and
+    ``z`` lies on the section. With one stick phase ``u = (z, T1, T2)``.
+
+    Events: GR-SL, a stick phase shrinks to zero (with one stick phase the cycle becomes a
+    torsional oscillation; with more, it loses that stick phase); BEB, the mean bit speed
+    reaches 0; GR, the bit speed grazes 0 inside a slip phase (a new stick phase begins); BA,
+    the reaction reaches break-away inside a stick phase.
     """
 
     spectrum_kind: SpectrumKind = "multipliers"
@@ -161,16 +184,25 @@ class StickSlipProblem:
         MonitorEvent("BA", "stick_overshoot", 0.0, terminal=True),
     )
 
-    def __init__(self, system: DrillString, path: OrbitPath, options: OrbitOptions | None = None):
+    def __init__(
+        self,
+        system: DrillString,
+        path: OrbitPath,
+        options: OrbitOptions | None = None,
+        stick_phases: int = 1,
+    ):
         check_path(system, path)
+        if isinstance(stick_phases, bool) or not isinstance(stick_phases, int) or stick_phases < 1:
+            raise ParameterError(f"stick_phases must be an integer >= 1, got {stick_phases!r}")
         self.system = system
         self.path = path
         self.options = options or OrbitOptions()
+        self.stick_phases = stick_phases
         self.step = orbit_step(system, self.options.max_step)
         self.stick = stick_flow(system)
         self.layout = system.layout
         self.m = self.layout.reduced_size
-        self.k = self.layout.stick_size  # u[k] is the slip time T1, u[k + 1] the stick time T2
+        self.k = self.layout.stick_size  # u[k + 2 i] is a slip time, u[k + 2 i + 1] a stick time
         self.reaction_gradient = system.reaction_gradient()  # of tau_r (eq. (4))
         self._last: _StickSlipEvaluation | None = None
 
@@ -183,61 +215,95 @@ class StickSlipProblem:
         """Reduced state at break-away: ``z`` with a zero bit speed."""
         return self.layout.with_bit_speed(u[: self.k])
 
+    def durations(self, u: FloatArray) -> FloatArray:
+        """``(T_slip_1, T_stick_1, ..., T_slip_s, T_stick_s)`` of ``u``."""
+        return np.asarray(u[self.k :], dtype=np.float64)
+
     def _evaluate(self, u: FloatArray, p: float) -> _StickSlipEvaluation:
         last = self._last
         if last is not None and last.p == p and np.array_equal(last.u, u):
             return last
         point = self.path.point(p)
-        x0 = self.section_state(u)
-        slip = slip_segment(
-            self.system, x0, float(u[self.k]), point, self.path.param_code, self.step
-        )
-        stop = self.layout.stick_part(slip.end)
-        stick_time = float(u[self.k + 1])
-        self.stick.check_drive(stop, stick_time, stick_command(point))
-        stick_end, propagator = self.stick.flow(stop, stick_time, stick_command(point))
-        evaluation = _StickSlipEvaluation(u.copy(), p, x0, slip, stick_end, propagator)
+        command = stick_command(point)
+        start = self.section_state(u)
+        phases = []
+        for slip_time, stick_time in self.durations(u).reshape(-1, 2):
+            slip = slip_segment(
+                self.system, start, float(slip_time), point, self.path.param_code, self.step
+            )
+            stop = self.layout.stick_part(slip.end)
+            self.stick.check_drive(stop, float(stick_time), command)
+            stick_end, propagator = self.stick.flow(stop, float(stick_time), command)
+            phases.append(CyclePhase(start, slip, stick_end, propagator))
+            start = self.layout.with_bit_speed(stick_end)
+        evaluation = _StickSlipEvaluation(u.copy(), p, phases)
         self._last = evaluation
         return evaluation
 
+    def phases(self, u: FloatArray, p: float) -> list[CyclePhase]:
+        """The slip-then-stick phases of the cycle ``(u, p)``, from the section on."""
+        return self._evaluate(u, p).phases
+
     def linearise(self, u: FloatArray, p: float) -> Linearisation:
-        """Residual ``[w_b(T1), z(T1 + T2) - z, tau_r(z) - mu_sb eps]`` and its Jacobian."""
+        """Residual ``[w_b at every stop, tau_r - mu_sb eps at every break-away but the last,
+        z(period) - z, tau_r(z) - mu_sb eps]`` and its Jacobian."""
         e = self._evaluate(u, p)
         point = self.path.point(p)
-        layout, k = self.layout, self.k
+        layout, k, size = self.layout, self.k, u.size
         bit, keep = layout.bit_speed, layout.stick_indices
         mu_s = self.system.params.mu_sb
-        slip_end_field = slip_field(self.system, e.slip.end, point)
-        stick_end_field = layout.stick_part(
-            stick_field(self.system, layout.with_bit_speed(e.stick_end), point)
-        )
-        residual = np.concatenate(
-            [
-                [e.slip.end[bit]],
-                e.stick_end - u[:k],
-                [float(self.reaction_gradient @ e.x0) - mu_s * point.eps],
-            ]
-        )
-        # rows: bit stop, stick return (k rows), section; columns: z (k), T1, T2
-        jac = np.zeros((k + 2, k + 2))
-        phi = e.slip.sensitivity[:, keep]  # the bit speed at break-away is fixed at 0
-        jac[0, :k] = phi[bit]
-        jac[0, k] = slip_end_field[bit]
-        jac[1 : k + 1, :k] = e.stick_propagator @ phi[keep] - np.eye(k)
-        jac[1 : k + 1, k] = e.stick_propagator @ slip_end_field[keep]
-        jac[1 : k + 1, k + 1] = stick_end_field
-        jac[k + 1, :k] = self.reaction_gradient[keep]
-        dparam = np.zeros(k + 2)
-        dparam[0] = e.slip.param_sensitivity[bit]
-        dparam[1 : k + 1] = e.stick_propagator @ e.slip.param_sensitivity[keep]
-        if self.path.vary != "eps":  # the drive's command acts in stick too
-            dparam[1 : k + 1] += self.stick.command_sensitivity(float(u[k + 1]))
-        else:
-            dparam[k + 1] = -mu_s
+        swept_eps = self.path.vary == "eps"
+        durations = self.durations(u)
+        # derivatives of the current phase's start state by (u, p); the bit speed stays 0
+        d_start = np.zeros((self.m, size))
+        d_start[keep, :k] = np.eye(k)
+        dp_start = np.zeros(self.m)
+        stop_rows: list[tuple[float, FloatArray, float]] = []
+        break_rows: list[tuple[float, FloatArray, float]] = []
+        d_stick, dp_stick = np.zeros((k, size)), np.zeros(k)
+        for i, phase in enumerate(e.phases):
+            d_end = phase.slip.sensitivity @ d_start
+            d_end[:, k + 2 * i] += slip_field(self.system, phase.slip.end, point)
+            dp_end = phase.slip.sensitivity @ dp_start + phase.slip.param_sensitivity
+            stop_rows.append((float(phase.slip.end[bit]), d_end[bit], float(dp_end[bit])))
+            end_field = stick_field(self.system, layout.with_bit_speed(phase.stick_end), point)
+            d_stick = phase.stick_propagator @ d_end[keep]
+            d_stick[:, k + 2 * i + 1] += layout.stick_part(end_field)
+            dp_stick = phase.stick_propagator @ dp_end[keep]
+            if not swept_eps:  # the drive's command acts in stick too
+                dp_stick += self.stick.command_sensitivity(float(durations[2 * i + 1]))
+            if i + 1 < len(e.phases):
+                row = self.stick.reaction_row
+                break_rows.append((
+                    float(row @ phase.stick_end) - mu_s * point.eps, row @ d_stick,
+                    float(row @ dp_stick) - (mu_s if swept_eps else 0.0),
+                ))
+                d_start = np.zeros((self.m, size))
+                d_start[keep] = d_stick
+                dp_start = np.zeros(self.m)
+                dp_start[keep] = dp_stick
+        section = np.zeros(size)
+        section[:k] = self.reaction_gradient[keep]
+        closing = d_stick.copy()
+        closing[:, :k] -= np.eye(k)
+        residual = np.concatenate([
+            [r for r, _, _ in stop_rows], [r for r, _, _ in break_rows],
+            e.phases[-1].stick_end - u[:k],
+            [float(self.reaction_gradient @ e.x0) - mu_s * point.eps],
+        ])
+        jac = np.vstack([
+            *[row for _, row, _ in stop_rows], *[row for _, row, _ in break_rows], closing,
+            section,
+        ])
+        dparam = np.concatenate([
+            [d for _, _, d in stop_rows], [d for _, _, d in break_rows], dp_stick,
+            [-mu_s if swept_eps else 0.0],
+        ])
         return Linearisation(residual, jac, dparam)
 
     def monodromy(self, u: FloatArray, p: float) -> FloatArray:
-        """Monodromy at the break-away point: ``S_ba Phi_stick S_stop Phi_slip``."""
+        """Monodromy at the first break-away: the product over the phases of
+        ``S_ba Phi_stick S_stop Phi_slip`` (saltation matrices at every switch)."""
         e = self._evaluate(u, p)
         point = self.path.point(p)
         m, b = self.m, self.layout.bit_speed
@@ -246,54 +312,73 @@ class StickSlipProblem:
         bit[b] = 1.0
         reset = np.eye(m)
         reset[b, b] = 0.0  # w_b := 0 when the bit sticks
-        stop_state = reset @ e.slip.end  # on the switching surface w_b = 0
-        stop = saltation_matrix(
-            slip_field(self.system, stop_state, point),
-            stick_field(self.system, stop_state, point), bit, reset,
-        )
-        stick = np.eye(m)
-        stick[np.ix_(keep, keep)] = e.stick_propagator
-        breakaway = saltation_matrix(
-            stick_field(self.system, e.x0, point), slip_field(self.system, e.x0, point),
-            -self.reaction_gradient, np.eye(m),
-        )
-        return np.asarray(breakaway @ stick @ stop @ e.slip.sensitivity)
+        monodromy = np.eye(m)
+        for i, phase in enumerate(e.phases):
+            stop_state = reset @ phase.slip.end  # on the switching surface w_b = 0
+            stop = saltation_matrix(
+                slip_field(self.system, stop_state, point),
+                stick_field(self.system, stop_state, point), bit, reset,
+            )
+            stick = np.eye(m)
+            stick[np.ix_(keep, keep)] = phase.stick_propagator
+            after = e.x0 if i + 1 == len(e.phases) else e.phases[i + 1].start
+            breakaway = saltation_matrix(
+                stick_field(self.system, after, point), slip_field(self.system, after, point),
+                -self.reaction_gradient, np.eye(m),
+            )
+            monodromy = breakaway @ stick @ stop @ phase.slip.sensitivity @ monodromy
+        return monodromy
 
     def analyse(self, u: FloatArray, p: float, linearisation: Linearisation) -> PointAnalysis:
         """Multipliers, eq. (9) measure and the admissibility of the segment sequence."""
         e = self._evaluate(u, p)
         point = self.path.point(p)
-        monodromy = self.monodromy(u, p)
         multipliers = section_multipliers(
-            monodromy, slip_field(self.system, e.x0, point), -self.reaction_gradient, 2
+            self.monodromy(u, p), slip_field(self.system, e.x0, point),
+            -self.reaction_gradient, 2,
         )
-        t_slip, t_stick = float(u[self.k]), float(u[self.k + 1])
+        durations = self.durations(u)
+        slip_times, stick_times = durations[0::2], durations[1::2]
         break_away = self.system.params.mu_sb * point.eps
-        stop_state = self.layout.stick_part(e.slip.end)
-        highest, lowest = self.stick.reaction_extremes(
-            stop_state, t_stick, stick_command(point), self.options.stick_samples
-        )
-        stop_reaction = float(self.reaction_gradient @ self.layout.with_bit_speed(stop_state))
-        monitors = {
-            "measure": e.slip.angle / (t_slip + t_stick),
-            "period": t_slip + t_stick,
-            "slip_time": t_slip,
-            "stick_time": t_stick,
-            "slip_dip": e.slip.interior_minimum,
-            "stick_overshoot": highest - break_away,
-            "max_multiplier": float(np.max(np.abs(multipliers))),
-        }
         reasons = []
-        if t_stick < 0.0:
-            reasons.append(f"negative stick time {t_stick:.3g} (virtual orbit past grazing)")
-        if e.slip.interior_minimum <= 0.0:
-            reasons.append("the bit speed touches 0 inside the slip phase")
-        if t_stick > 0.0 and stop_reaction >= break_away:
-            reasons.append("the bit does not stick at the stop (reaction above break-away)")
-        if highest >= break_away:
-            reasons.append("the reaction reaches break-away inside the stick phase")
-        if min(lowest, stop_reaction) <= -break_away:
-            reasons.append("the reaction reaches backward break-away during the stick phase")
+        overshoot = -math.inf
+        for i, phase in enumerate(e.phases):
+            where = "" if len(e.phases) == 1 else f" {i + 1}"
+            stick_time = float(stick_times[i])
+            stop_state = self.layout.stick_part(phase.slip.end)
+            highest, lowest = self.stick.reaction_extremes(
+                stop_state, stick_time, stick_command(point), self.options.stick_samples
+            )
+            overshoot = max(overshoot, highest - break_away)
+            stop_reaction = float(self.stick.reaction_row @ stop_state)
+            if stick_time < 0.0:
+                reasons.append(
+                    f"negative stick time{where} {stick_time:.3g} (virtual orbit past grazing)"
+                )
+            if phase.slip.interior_minimum <= 0.0:
+                reasons.append(f"the bit speed touches 0 inside the slip phase{where}")
+            if stick_time > 0.0 and stop_reaction >= break_away:
+                reasons.append(
+                    f"the bit does not stick at the stop{where} (reaction above break-away)"
+                )
+            if highest >= break_away:
+                reasons.append(f"the reaction reaches break-away inside the stick phase{where}")
+            if min(lowest, stop_reaction) <= -break_away:
+                reasons.append(
+                    f"the reaction reaches backward break-away during the stick phase{where}"
+                )
+        period = float(np.sum(durations))
+        monitors = {
+            "measure": sum(phase.slip.angle for phase in e.phases) / period,
+            "period": period,
+            "slip_time": float(np.sum(slip_times)),
+            "shortest_slip": float(np.min(slip_times)),
+            "stick_time": float(np.min(stick_times)),
+            "slip_dip": min(phase.slip.interior_minimum for phase in e.phases),
+            "stick_overshoot": overshoot,
+            "max_multiplier": float(np.max(np.abs(multipliers))),
+            "stick_phases": float(self.stick_phases),
+        }
         return PointAnalysis(multipliers, monitors, not reasons, "; ".join(reasons))
 
     def orbit(self, u: FloatArray, p: float) -> PeriodicOrbit:
@@ -301,13 +386,18 @@ class StickSlipProblem:
         e = self._evaluate(u, p)
         point = self.path.point(p)
         analysis = self.analyse(u, p, self.linearise(u, p))
-        stuck = self.layout.with_bit_speed(self.layout.stick_part(e.slip.end))
-        segments = (
-            OrbitSegment(Mode.SLIP_FORWARD, float(u[self.k]), e.x0.copy(), EventKind.STOP),
-            OrbitSegment(Mode.STICK, float(u[self.k + 1]), stuck, EventKind.BREAKAWAY_FORWARD),
-        )
+        segments = []
+        for phase, (slip_time, stick_time) in zip(
+            e.phases, self.durations(u).reshape(-1, 2), strict=True
+        ):
+            stuck = self.layout.with_bit_speed(self.layout.stick_part(phase.slip.end))
+            segments += [
+                OrbitSegment(Mode.SLIP_FORWARD, float(slip_time), phase.start.copy(),
+                             EventKind.STOP),
+                OrbitSegment(Mode.STICK, float(stick_time), stuck, EventKind.BREAKAWAY_FORWARD),
+            ]
         return PeriodicOrbit(
-            "stick_slip", point, segments, self.monodromy(u, p), analysis.spectrum,
+            "stick_slip", point, tuple(segments), self.monodromy(u, p), analysis.spectrum,
             float(analysis.monitors["measure"]),
         )
 
