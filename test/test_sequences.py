@@ -113,7 +113,7 @@ def test_the_number_of_stick_phases_is_checked(phases: object) -> None:
 # -- Fig. 7: through the segment-sequence changes ----------------------------------------------
 def test_fig7_family_goes_on_where_a_second_stick_phase_begins(fig7_family: Family) -> None:
     pieces = fig7_family.pieces
-    assert [piece.problem.stick_phases for piece in pieces[:3]] == [1, 2, 1]
+    assert [piece.problem.stick_phases for piece in pieces] == [1, 2, 1, 2, 1]
     first, second = pieces[0].branch, pieces[1].branch
     assert first.message.startswith("stopped at GR,")
     grazing = first.special_points[-1].value
@@ -154,6 +154,26 @@ def test_where_a_slip_phase_vanishes_the_stick_phases_merge(
     )
     events, _ = _simulated_events(fig7_system, merged.problem, first.state, first.param)
     assert [kind for _, kind in events] == [EventKind.STOP, EventKind.BREAKAWAY_FORWARD]
+
+
+def test_past_ba_a_slip_burst_splits_the_stick_phase_and_the_family_reaches_beb(
+    fig7_system: DrillString, fig7_family: Family
+) -> None:
+    one, two = fig7_family.pieces[2], fig7_family.pieces[3]
+    assert one.branch.message.startswith("stopped at BA")
+    ba = one.branch.special_points[-1].value
+    start = two.branch.points[0]
+    assert abs(start.param - ba) < 1e-3
+    first, burst, rest = two.problem.durations(start.state)[1:4]
+    assert 0.0 < burst < 0.05 and first > 0.1 and rest > 0.1  # a short burst inside the stick
+    events, _ = _simulated_events(fig7_system, two.problem, start.state, start.param)
+    assert [kind for _, kind in events] == [EventKind.STOP, EventKind.BREAKAWAY_FORWARD] * 2
+    assert [t for t, _ in events] == pytest.approx(
+        np.cumsum(two.problem.durations(start.state)), abs=1e-6
+    )
+    # the family ends where the paper's does: its mean bit speed reaches 0 at BEB (ups = 144)
+    assert fig7_family.message.startswith("stopped at BEB")
+    assert fig7_family.pieces[-1].branch.points[-1].param == pytest.approx(144.0, abs=1e-4)
 
 
 def test_period_doubling_switches_onto_the_doubled_branch(
@@ -214,7 +234,7 @@ def test_reproduce_checks_the_points_on_unstable_branches(
 def test_the_diagram_records_every_piece_with_its_stick_phases(fig7_system: DrillString) -> None:
     diagram = bifurcation_diagram(fig7_system, "ups", 180.0, FIG7.bounds)
     names = [b.name for b in diagram.branches if b.name.startswith("stick_slip")]
-    assert names[:3] == ["stick_slip", "stick_slip/2", "stick_slip/3"]
+    assert names == ["stick_slip", *(f"stick_slip/{k}" for k in range(2, 6))]
     phases = {b.name: b.stick_phases for b in diagram.branches}
     assert phases["stick_slip"] == 1 and phases["stick_slip/2"] == 2
     document = diagram.to_json()

@@ -15,8 +15,11 @@ with the new sequence:
   stick phase touches break-away inside, a BA point of the shorter sequence.
 
 When a vanishing phase is next to the section, the section moves to another break-away.
-The reverse of the last change, a slip phase born where the reaction touches break-away
-inside a stick phase (BA), is not followed: a family ends there.
+* **BA**, the reaction touches break-away inside a stick phase: a short slip phase is born
+  there (``s -> s + 1``). A slip phase of length 0 makes the problem degenerate (its stop
+  condition vanishes to second order), so the new piece starts just past BA
+  (:data:`BA_OFFSET`): where the old, now virtual, cycle's reaction first reaches
+  break-away the bit slips until it stops, and the stick goes on after that.
 
 At a period-doubling point PD the cycle traversed twice solves the problem with ``2 s``
 stick phases, and there the Jacobian of the doubled problem has a two-dimensional null
@@ -43,7 +46,7 @@ from ..continuation import (
     continuation,
 )
 from .branches import Seed, orbit_continuation_options
-from .segments import slip_field, slip_segment
+from .segments import slip_field, slip_segment, stick_command
 from .shooting import StickSlipProblem
 
 FloatArray = NDArray[np.float64]
@@ -57,6 +60,13 @@ change or branch point."""
 
 DIP_SAMPLES = 200
 """Pieces of a slip phase sampled to find the time of its bit-speed minimum."""
+
+BA_OFFSET = 1e-6
+"""At a BA point the new piece is started this far (relative) past it in the swept command,
+where the old cycle's reaction crosses break-away inside the stick phase."""
+
+BURST_STEP = 1e-4
+"""Step (nondimensional time) of the search for the end of the slip burst born at BA."""
 
 VANISHING_SLIP = 1e-4
 """A piece that ends with a slip phase shorter than this (nondimensional time) ends where
@@ -264,6 +274,75 @@ def merged_stick_phases(
     return _with_phases(problem, section, merged, p, onwards)
 
 
+def at_fixed_command(
+    problem: StickSlipProblem, u: FloatArray, p: float, tol: float = 1e-10
+) -> FloatArray | None:
+    """``u`` corrected by Newton at the fixed command ``p`` (None: no convergence)."""
+    x = u.copy()
+    for _ in range(20):
+        try:
+            lin = problem.linearise(x, p)
+            if float(np.max(np.abs(lin.residual))) < tol:
+                return x
+            x = x - np.linalg.solve(lin.jacobian, lin.residual)
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError):
+            return None
+    return None
+
+
+def burst_time(problem: StickSlipProblem, start: FloatArray, p: float, horizon: float) -> (
+    float | None
+):
+    """How long the bit slips from break-away at ``start`` until it stops again (None: not
+    within ``horizon``), in steps of :data:`BURST_STEP`."""
+    point, bit = problem.path.point(p), problem.layout.bit_speed
+    x, elapsed = start, 0.0
+    while elapsed < horizon:
+        x = slip_segment(problem.system, x, BURST_STEP, point, var.PARAM_NONE, problem.step).end
+        elapsed += BURST_STEP
+        if x[bit] <= 0.0:
+            return elapsed
+    return None
+
+
+def inserted_slip_phase(
+    problem: StickSlipProblem, end: BifurcationPoint, sign: float
+) -> tuple[StickSlipProblem, Seed] | None:
+    """The cycle just past the BA point ``end`` (the way ``sign`` of the swept command),
+    with the slip burst where the reaction first reaches break-away inside a stick phase,
+    as a start for the problem with one stick phase more (None: no admissible start)."""
+    p = end.value + sign * BA_OFFSET * max(1.0, abs(end.value))
+    virtual = at_fixed_command(problem, end.state, p)
+    if virtual is None:
+        return None
+    phases, durations = problem.phases(virtual, p), list(problem.durations(virtual))
+    command = stick_command(problem.path.point(p))
+    break_away = problem.system.params.mu_sb * problem.path.point(p).eps
+    stops = [problem.layout.stick_part(phase.slip.end) for phase in phases]
+    peaks = [
+        problem.stick.reaction_extremes(stop, durations[2 * i + 1], command)[0]
+        for i, stop in enumerate(stops)
+    ]
+    j = int(np.argmax(peaks))
+    stick = durations[2 * j + 1]
+    first = problem.stick.break_away_time(stops[j], command, break_away, horizon=stick)
+    if first is None:
+        return None
+    released = problem.stick.flow(stops[j], first, command)[0]
+    burst = burst_time(problem, problem.layout.with_bit_speed(released), p, stick - first)
+    if burst is None:
+        return None
+    durations[2 * j + 1 : 2 * j + 2] = [first, burst, stick - first - burst]
+    grown = StickSlipProblem(
+        problem.system, problem.path, problem.options, problem.stick_phases + 1
+    )
+    x = at_fixed_command(grown, np.concatenate([virtual[: problem.k], durations]), p)
+    if x is None or not grown.analyse(x, p, grown.linearise(x, p)).admissible:
+        return None
+    tangent = null_vectors(grown, x, p, 1)[:, 0]
+    return grown, Seed(x, p, tangent if tangent[-1] * sign >= 0.0 else -tangent)
+
+
 def doubled_seed(
     problem: StickSlipProblem, point: BifurcationPoint
 ) -> tuple[StickSlipProblem, Seed] | None:
@@ -323,6 +402,8 @@ def stick_slip_family(
             return Family(tuple(pieces), branch.message)
         elif end.type == "GR":
             change = inserted_stick_phase(problem, end)
+        elif end.type == "BA":
+            change = inserted_slip_phase(problem, end, sign)
         elif end.type == "GR-SL" and problem.stick_phases > 1:
             change = removed_stick_phase(problem, end, sign)
         else:
