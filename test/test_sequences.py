@@ -11,6 +11,8 @@ finite differences.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -19,7 +21,9 @@ from drillstring_twin.analysis.bifurcation import (
     BifurcationDiagram,
     DiagramPoint,
     bifurcation_diagram,
+    doubled_branches,
     matched_points,
+    record_periodic,
 )
 from drillstring_twin.analysis.continuation import Branch
 from drillstring_twin.analysis.periodic import (
@@ -240,3 +244,27 @@ def test_the_diagram_records_every_piece_with_its_stick_phases(fig7_system: Dril
     document = diagram.to_json()
     assert {b["name"]: b.get("stick_phases") for b in document["branches"]}["stick_slip/2"] == 2
     assert isinstance(diagram.continuation_branches["stick_slip/2"], Branch)
+
+
+def test_the_diagram_follows_the_doubled_branch_of_a_pd_point(
+    fig7_system: DrillString, fig7_family: Family
+) -> None:
+    first = fig7_family.pieces[0]
+    pd = [s for s in first.branch.special_points if s.type == "PD"][1]
+    one_pd = dataclasses.replace(first.branch, special_points=[pd])
+    diagram = BifurcationDiagram(10, "ups", 180.0, FIG7.bounds)
+    record_periodic(diagram, "stick_slip", one_pd, first.problem.stick_phases)
+    doubled_branches(fig7_system, FIG7_PATH, FIG7.bounds, diagram, None, None)
+    phases = {b.name: b.stick_phases for b in diagram.branches}
+    assert phases["stick_slip_pd1"] == 2 and phases["stick_slip_pd1/2"] == 1
+    doubled = diagram.continuation_branches["stick_slip_pd1"]
+    assert doubled.points[0].param == pytest.approx(pd.value, abs=1e-3)
+
+
+def test_period_doubling_is_refused_for_the_speed_drive(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    code = cli_main(["bifurcation", "--drive", "speed", "--vary", "wob", "--fixed", "5",
+                     "--range", "1e4", "2e4", "--period-doubling"])
+    assert code == 2
+    assert "--period-doubling" in capsys.readouterr().err

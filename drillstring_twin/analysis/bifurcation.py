@@ -34,6 +34,7 @@ from .periodic import (
     SpeedSweepParameter,
     StickSlipProblem,
     SweepParameter,
+    doubled_seed,
     grazing_point,
     grazing_seed,
     simulation_seed,
@@ -202,10 +203,12 @@ def bifurcation_diagram(
     *,
     orbit_options: OrbitOptions | None = None,
     progress: ProgressCallback | None = None,
+    period_doubling: bool = False,
 ) -> BifurcationDiagram:
     """The full one-parameter diagram of a path; Ctrl-C returns the part computed so far
     (``interrupted`` is then set). ``progress`` counts its :data:`DIAGRAM_STAGES`, with the
-    continuation's steps as notes."""
+    continuation's steps as notes. With ``period_doubling`` the doubled branches from every
+    PD point of the stick-slip families are followed too (:func:`doubled_branches`)."""
     path = CommandPath(vary, fixed)
     window = check_bounds(bounds)
     diagram = BifurcationDiagram(system.params.n_pipes, vary, path.fixed, window)
@@ -219,6 +222,8 @@ def bifurcation_diagram(
         # a simulated cycle is looked for between BEB and H (the window where it usually lives)
         candidates = [float(np.clip(a + f * (b - a), low, high)) for f in (0.5, 0.3, 0.7)]
         periodic_branches(system, path, window, diagram, candidates, orbit_options, stages)
+        if period_doubling and not diagram.interrupted:
+            doubled_branches(system, path, window, diagram, orbit_options, stages.note)
         if not diagram.interrupted:
             stages.finish("stick-slip cycles", through=DIAGRAM_STAGES)
     except KeyboardInterrupt:
@@ -327,6 +332,49 @@ def _stick_slip(
         record_periodic(diagram, piece_name, piece.branch, piece.problem.stick_phases)
     if family.message != family.pieces[-1].branch.message:
         diagram.messages.append(f"{name}: {family.message}")
+
+
+DOUBLED_PIECES = 4
+"""Pieces of a period-doubled family the diagram follows."""
+
+
+def doubled_branches(
+    system: DrillString,
+    path: CommandPath,
+    window: tuple[float, float],
+    diagram: BifurcationDiagram,
+    orbit_options: OrbitOptions | None,
+    progress: Progress | None,
+) -> None:
+    """From every PD point of the stick-slip families in ``diagram``, the period-doubled
+    family (:func:`~.periodic.doubled_seed`), up to :data:`DOUBLED_PIECES` pieces, named
+    ``<piece>_pd1``, ``<piece>_pd2``, ... (its later pieces ``<name>/2``, ...)."""
+    pieces = [
+        b for b in diagram.branches
+        if b.name.startswith("stick_slip") and "_pd" not in b.name and b.stick_phases
+    ]
+    for piece in pieces:
+        problem = StickSlipProblem(system, path, orbit_options, piece.stick_phases or 1)
+        branch = diagram.continuation_branches[piece.name]
+        for number, pd in enumerate((s for s in branch.special_points if s.type == "PD"), 1):
+            name = f"{piece.name}_pd{number}"
+            start = doubled_seed(problem, pd)
+            if start is None:
+                diagram.messages.append(
+                    f"{name}: no admissible doubled cycle next to PD, {path.vary} = "
+                    f"{pd.value:.10g}"
+                )
+                continue
+            family = stick_slip_family(
+                start[0], start[1], window, progress=progress, max_pieces=DOUBLED_PIECES
+            )
+            for index, doubled in enumerate(family.pieces):
+                record_periodic(
+                    diagram, name if index == 0 else f"{name}/{index + 1}", doubled.branch,
+                    doubled.problem.stick_phases,
+                )
+            if diagram.interrupted:
+                return
 
 
 def _on_known_branch(diagram: BifurcationDiagram, seed: Seed, tolerance: float = 1e-2) -> bool:

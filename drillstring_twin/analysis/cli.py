@@ -136,6 +136,7 @@ def _check_drive_flags(args: argparse.Namespace) -> None:
             args.vary in SPEED_VARY, "--vary",
             f"with --drive speed choose {' or '.join(SPEED_VARY)}, got {args.vary!r}",
         )
+        check(not args.period_doubling, "--period-doubling", "only with --drive torque")
         return
     check(
         args.vary in TORQUE_VARY, "--vary",
@@ -160,7 +161,8 @@ def _run_bifurcation(args: argparse.Namespace) -> int:
         system = DrillString(ModelParameters(n_pipes=args.n or 1))
         with _display("bifurcation", args.quiet) as progress:
             diagram = bifurcation_diagram(
-                system, args.vary, args.fixed, bounds, progress=progress
+                system, args.vary, args.fixed, bounds, progress=progress,
+                period_doubling=args.period_doubling,
             )
         _summary(diagram, text_stream(args.json))
     if args.json:
@@ -309,6 +311,11 @@ def register_cli(subparsers: Any, epilog: str = "") -> None:
     bif.add_argument(
         "--plot", metavar="PNG",
         help="write the Fig. 4-style diagram (speed drive: peak bit speed in rpm)",
+    )
+    bif.add_argument(
+        "--period-doubling", action="store_true",
+        help="also follow the period-doubled branch from every PD point (torque drive; "
+        "named <branch>_pd1, ...)",
     )
     bif.add_argument("--quiet", action="store_true", help="no progress on standard error")
     bif.set_defaults(func=_run_bifurcation)

@@ -362,6 +362,12 @@ def doubled_seed(
     halves = null[k : k + half] - null[k + half : k + 2 * half]
     _, _, vh = np.linalg.svd(halves)
     direction = null @ vh[0]
+    # orthogonal to the old branch, so that the corrector's hyperplane does not cut it nearby
+    old = null_vectors(problem, u, p, 1)[:, 0]
+    old_twice = np.concatenate([old[:k], old[k:-1], old[k:-1], old[-1:]])
+    old_twice /= np.linalg.norm(old_twice)
+    direction -= old_twice * float(old_twice @ direction)
+    direction /= np.linalg.norm(direction)
 
     def any_way(tangent: FloatArray) -> float:
         return 1.0
