@@ -31,9 +31,11 @@ from drillstring_twin.analysis.periodic import (
     Family,
     OrbitError,
     StickSlipProblem,
+    cycle_window,
     doubled_seed,
     grazing_point,
     grazing_seed,
+    stick_phases_of,
     stick_slip_family,
     torsional_branch,
 )
@@ -268,3 +270,25 @@ def test_period_doubling_is_refused_for_the_speed_drive(
                      "--range", "1e4", "2e4", "--period-doubling"])
     assert code == 2
     assert "--period-doubling" in capsys.readouterr().err
+
+
+def test_the_stable_window_of_a_cycle_is_the_diagrams_f2_to_grsl(
+    fig7_system: DrillString, fig7_family: Family
+) -> None:
+    first = fig7_family.pieces[0]
+    f2 = next(s for s in first.branch.special_points if s.type == "F")
+    stable = next(p for p in first.branch.points if p.stable and abs(p.param - 136.0) < 1.5)
+    window = cycle_window(StickSlipProblem(fig7_system, FIG7_PATH), stable.state,
+                          stable.param, FIG7.bounds)
+    assert (window.low.kind, window.high.kind) == ("F", "GR-SL")
+    assert window.low.value == pytest.approx(f2.value, abs=1e-6)
+    assert window.high.value == pytest.approx(first.branch.points[0].param, abs=1e-6)
+    assert window.stick_phases == 1 and window.period == pytest.approx(
+        stable.monitors["period"], rel=1e-9
+    )
+    unstable = next(p for p in first.branch.points if p.monitors["max_multiplier"] > 2.0)
+    with pytest.raises(OrbitError, match="not stable"):
+        cycle_window(StickSlipProblem(fig7_system, FIG7_PATH), unstable.state,
+                     unstable.param, FIG7.bounds)
+    with pytest.raises(OrbitError, match="not a stick-slip cycle"):
+        stick_phases_of(first.problem.k, stable.state[:-1])

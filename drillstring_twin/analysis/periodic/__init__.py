@@ -21,6 +21,7 @@ from .branches import (
     stick_slip_branch,
     torsional_branch,
 )
+from .cycle_windows import CycleWindow, WindowEnd, cycle_window, stick_phases_of
 from .limits import (
     StickSlipLimits,
     grazing_point,
@@ -67,6 +68,7 @@ __all__ = [
     "SPEED_WINDOW_OK",
     "SPEED_WINDOW_PARTIAL",
     "CommandPath",
+    "CycleWindow",
     "Family",
     "FamilyPiece",
     "LinearStickFlow",
@@ -87,6 +89,8 @@ __all__ = [
     "StickSlipProblem",
     "SweepParameter",
     "TorsionalProblem",
+    "WindowEnd",
+    "cycle_window",
     "doubled_seed",
     "grazing_point",
     "grazing_seed",
@@ -101,6 +105,7 @@ __all__ = [
     "speed_stick_slip_windows",
     "stable_fold",
     "stick_flow",
+    "stick_phases_of",
     "stick_slip_branch",
     "stick_slip_family",
     "stick_slip_limits",
