@@ -30,7 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
     from . import bag_cli, cli_controllers, cli_map, cli_simulate
     from .analysis import cli as analysis_cli
-    from .analysis import cli_regions
+    from .analysis import cli_families, cli_regions
 
     parser = argparse.ArgumentParser(
         prog=PROGRAM,
@@ -43,6 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
     cli_controllers.register_cli(commands, EXIT_CODES_HELP)  # controllers
     analysis_cli.register_cli(commands, EXIT_CODES_HELP)  # bifurcation, reproduce
     cli_regions.register_cli(commands, EXIT_CODES_HELP)  # boundaries, region, basins
+    cli_families.register_cli(commands, EXIT_CODES_HELP)  # families
     bag_cli.register_cli(commands)  # bag info|plot|repair|replay
     cli_map.register_cli(commands, EXIT_CODES_HELP)  # map
     return parser

@@ -1,0 +1,89 @@
+"""Subcommand ``families`` of the ``drillstring-twin`` command: every stable stick-slip
+family at an operating point, found by simulation (:mod:`.families`).
+
+``families --n N --eps E --ups U [--starts K] [--json FILE|-]`` prints, for each family,
+its stick phases per period, period, eq. (9) measure, the starts that reached it and its
+return error, and where the other starts went. ``--json -`` writes only the JSON document
+to standard output (the summary then goes to standard error).
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from ..cli_args import (
+    EXIT_OK,
+    finite_float,
+    json_target,
+    non_negative_float,
+    positive_float,
+    positive_int,
+)
+from ..model import DrillString, ModelParameters, OperatingPoint
+from ..output import text_stream, write_json
+from ..progress_bar import ProgressDisplay
+from .families import DEFAULT_STARTS, FamilySettings, stick_slip_families
+
+
+def _run_families(args: argparse.Namespace) -> int:
+    system = DrillString(ModelParameters(n_pipes=args.n))
+    point = OperatingPoint(ups=args.ups, eps=args.eps)
+    settings = FamilySettings(
+        transient_periods=args.transient_periods, max_stick_phases=args.max_stick_phases
+    )
+    with ProgressDisplay("families", "starts", enabled=not args.quiet) as progress:
+        census = stick_slip_families(system, point, args.starts, settings, progress)
+    out = text_stream(args.json)
+    print(
+        f"n = {args.n}, eps = {args.eps:g}, ups = {args.ups:g}: {census.starts} starts, "
+        f"{len(census.families)} stick-slip families",
+        file=out,
+    )
+    for index, family in enumerate(census.families, start=1):
+        print(
+            f"  family {index}: s = {family.stick_phases}, period {family.period:.8g}, "
+            f"measure {family.measure:.6g}, {family.starts} starts, "
+            f"return error {family.return_error:.2g}",
+            file=out,
+        )
+    for label, count in census.counts.items():
+        print(f"  {label:<20} {count} starts", file=out)
+    for reason in census.reasons:
+        print(f"  unclosed: {reason}", file=out)
+    if args.json:
+        write_json(census.to_document(), args.json)
+    return EXIT_OK
+
+
+def register_cli(subparsers: Any, epilog: str = "") -> None:
+    """Add ``families`` to the ``drillstring-twin`` parser."""
+    parser = subparsers.add_parser(
+        "families", help="every stable stick-slip family at a point, by simulation",
+        epilog=epilog, formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--n", type=positive_int, default=1, help="number of pipes (default 1)")
+    parser.add_argument("--eps", type=non_negative_float, required=True, help="weight on bit")
+    parser.add_argument("--ups", type=finite_float, required=True, help="surface torque")
+    parser.add_argument(
+        "--starts", type=positive_int, default=DEFAULT_STARTS,
+        help=f"starts spread over the basin slice (default {DEFAULT_STARTS})",
+    )
+    parser.add_argument(
+        "--transient-periods", type=positive_float,
+        default=FamilySettings().transient_periods,
+        help="transient in slowest stick periods T_slow (default 60)",
+    )
+    parser.add_argument(
+        "--max-stick-phases", type=positive_int, default=FamilySettings().max_stick_phases,
+        help="most stick phases per period looked for (default 12)",
+    )
+    parser.add_argument(
+        "--json", type=json_target, metavar="FILE",
+        help="write the census as JSON ('-': standard output, only JSON)",
+    )
+    parser.add_argument(
+        "--quiet", action="store_true",
+        help="no progress on standard error (else a bar on a terminal, lines elsewhere)",
+    )
+    parser.set_defaults(func=_run_families)
