@@ -223,7 +223,7 @@ class _Tracer:
         """Advance through the next stop to the next forward break-away (the stick flow's
         break-away time, less :data:`LANDING_MARGIN`); return the time of the stop."""
         stop: float | None = None
-        checked = False  # whether the stick phase was seen to end (the bit not held for good)
+        checked = False  # whether the stick flow was found to break away (not stuck for good)
         limit = self.stepper.state.time + self.horizon
         while self.stepper.state.time < limit:
             saved = self.stepper.state.copy()
