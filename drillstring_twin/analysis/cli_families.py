@@ -1,10 +1,13 @@
 """Subcommand ``families`` of the ``drillstring-twin`` command: every stable stick-slip
 family at an operating point, found by simulation (:mod:`.families`).
 
-``families --n N --eps E --ups U [--starts K] [--json FILE|-]`` prints, for each family,
-its stick phases per period, period, eq. (9) measure, the starts that reached it and its
-return error, and where the other starts went. ``--json -`` writes only the JSON document
-to standard output (the summary then goes to standard error).
+``families --n N --eps E --ups U [--starts K] [--window eps|ups --range A B]
+[--json FILE|-]`` prints, for each family, its stick phases per period, period, eq. (9)
+measure, the starts that reached it and its return error, and where the other starts
+went; with ``--window`` also where each family is born and dies along that command
+(:mod:`.family_windows`: shot and continued through its segment-sequence changes).
+``--json -`` writes only the JSON document to standard output (the summary then goes to
+standard error).
 """
 
 from __future__ import annotations
@@ -14,6 +17,8 @@ from typing import Any
 
 from ..cli_args import (
     EXIT_OK,
+    check,
+    check_increasing,
     finite_float,
     json_target,
     non_negative_float,
@@ -24,9 +29,16 @@ from ..model import DrillString, ModelParameters, OperatingPoint
 from ..output import text_stream, write_json
 from ..progress_bar import ProgressDisplay
 from .families import DEFAULT_STARTS, FamilySettings, stick_slip_families
+from .family_windows import FamilyWindow, family_windows
 
 
 def _run_families(args: argparse.Namespace) -> int:
+    check((args.window is None) == (args.range is None), "--window",
+          "give --window and --range together")
+    if args.window:
+        held = args.eps if args.window == "eps" else args.ups
+        low, high = check_increasing("--range", args.range)
+        check(low <= held <= high, "--range", f"must hold --{args.window} {held:g}")
     system = DrillString(ModelParameters(n_pipes=args.n))
     point = OperatingPoint(ups=args.ups, eps=args.eps)
     settings = FamilySettings(
@@ -34,6 +46,10 @@ def _run_families(args: argparse.Namespace) -> int:
     )
     with ProgressDisplay("families", "starts", enabled=not args.quiet) as progress:
         census = stick_slip_families(system, point, args.starts, settings, progress)
+    windows: list[FamilyWindow] = []
+    if args.window:
+        with ProgressDisplay("families", "families", enabled=not args.quiet) as progress:
+            windows = family_windows(system, census, args.window, (low, high), progress)
     out = text_stream(args.json)
     print(
         f"n = {args.n}, eps = {args.eps:g}, ups = {args.ups:g}: {census.starts} starts, "
@@ -47,13 +63,31 @@ def _run_families(args: argparse.Namespace) -> int:
             f"return error {family.return_error:.2g}",
             file=out,
         )
+        if windows:
+            print(f"    {_window_text(args.window, windows[index - 1])}", file=out)
     for label, count in census.counts.items():
         print(f"  {label:<20} {count} starts", file=out)
     for reason in census.reasons:
         print(f"  unclosed: {reason}", file=out)
     if args.json:
-        write_json(census.to_document(), args.json)
+        document = census.to_document()
+        for entry, found in zip(document["families"], windows, strict=False):
+            entry.update(found.to_document())
+        if args.window:
+            document["window_along"] = args.window
+        write_json(document, args.json)
     return EXIT_OK
+
+
+def _window_text(vary: str, found: FamilyWindow) -> str:
+    """One line: the stable window of a family along ``vary``, or why there is none."""
+    if found.window is None:
+        return f"not continued: {found.error}"
+    low, high = found.window.low, found.window.high
+    return (
+        f"stable for {vary} in [{low.value:.6g} ({low.kind}), {high.value:.6g} ({high.kind})]"
+        f", shot period {found.window.period:.8g}"
+    )
 
 
 def register_cli(subparsers: Any, epilog: str = "") -> None:
@@ -77,6 +111,15 @@ def register_cli(subparsers: Any, epilog: str = "") -> None:
     parser.add_argument(
         "--max-stick-phases", type=positive_int, default=FamilySettings().max_stick_phases,
         help="most stick phases per period looked for (default 12)",
+    )
+    parser.add_argument(
+        "--window", choices=("eps", "ups"),
+        help="also continue every family along this command (the other fixed) to where it "
+        "is born and dies within --range",
+    )
+    parser.add_argument(
+        "--range", type=non_negative_float, nargs=2, metavar=("A", "B"),
+        help="with --window: the range of the continued command (must hold the point)",
     )
     parser.add_argument(
         "--json", type=json_target, metavar="FILE",

@@ -1,0 +1,116 @@
+"""Every stable stick-slip family at P3 of Fig. 8 (10 pipes, eps 368, ups 246), found by
+simulation, shot with its own segment sequence and continued along ups to where it is born
+and dies (drillstring_twin.analysis.family_windows, ``families --window``).
+
+Truths: the cycles the census reports are stable solutions of the shooting problem (its
+multipliers inside the unit circle, checked by cycle_window), a window brackets the census
+point, and at its fold ends a multiplier reaches 1.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from drillstring_twin.analysis.families import (
+    FamilyCensus,
+    simulated_cycles,
+    spread_starts,
+    stick_slip_families,
+)
+from drillstring_twin.analysis.family_windows import family_windows
+from drillstring_twin.cli import main
+from drillstring_twin.model import DrillString, ModelParameters, OperatingPoint, ParameterError
+
+P3 = OperatingPoint(ups=246.0, eps=368.0)
+SIX_STICK_START = 289  # of spread_starts(system, P3, 300): a cycle with six stick phases
+
+
+@pytest.fixture(scope="module")
+def ten_pipes() -> DrillString:
+    return DrillString(ModelParameters(n_pipes=10))
+
+
+@pytest.fixture(scope="module")
+def p3_census(ten_pipes: DrillString) -> FamilyCensus:
+    return stick_slip_families(ten_pipes, P3, 12)
+
+
+def test_the_period_seven_family_at_p3_is_found_continued_and_bracketed(
+    ten_pipes: DrillString, p3_census: FamilyCensus
+) -> None:
+    periods = sorted(round(f.period, 2) for f in p3_census.families)
+    assert periods[0] == pytest.approx(1.09, abs=0.01)
+    assert periods[-1] == pytest.approx(7.28, abs=0.02)
+    windows = family_windows(ten_pipes, p3_census, "ups", (200.0, 300.0))
+    assert len(windows) == len(p3_census.families)
+    for found in windows:
+        assert found.window is not None, found.error
+        low, high = found.window.low, found.window.high
+        assert low.value < P3.ups < high.value
+        assert {low.kind, high.kind} <= {"F", "PD", "TR", "GR-SL", "BA", "BEB"}
+        assert found.window.period == pytest.approx(found.cycle.period, rel=1e-6)
+    seven = [w for w in windows if w.cycle.period > 7.0]
+    assert seven and all(w.window is not None for w in seven)
+    # whole-string cycles live in a narrow window of a few units of ups around P3
+    for found in seven:
+        assert found.window is not None
+        assert 1.0 < found.window.high.value - found.window.low.value < 20.0
+
+
+def test_at_a_fold_end_of_a_window_a_multiplier_reaches_one(
+    ten_pipes: DrillString, p3_census: FamilyCensus
+) -> None:
+    found = next(w for w in family_windows(ten_pipes, p3_census, "ups", (200.0, 300.0))
+                 if w.cycle.period > 7.0)
+    assert found.window is not None and found.window.high.kind == "F"
+    up = found.window.families[1]
+    branch = up.pieces[-1].branch
+    fold = next(s for s in branch.special_points if s.type == "F")
+    assert fold.value == pytest.approx(found.window.high.value, abs=1e-9)
+    assert abs(fold.monitors["max_multiplier"] - 1.0) < 1e-3
+    assert np.all(np.abs(branch.points[fold.index - 1].spectrum) < 1.0)
+
+
+def test_the_six_stick_cycle_is_a_stable_shooting_solution(ten_pipes: DrillString) -> None:
+    states, modes = spread_starts(ten_pipes, P3, SIX_STICK_START + 1)
+    rows = slice(SIX_STICK_START, SIX_STICK_START + 1)
+    (outcome,) = simulated_cycles(ten_pipes, P3, (states[rows], modes[rows]))
+    assert outcome.cycle is not None and outcome.cycle.stick_phases == 6
+    census = FamilyCensus(ten_pipes.params, P3, (outcome.cycle,), {"stick_slip": 1})
+    (found,) = family_windows(ten_pipes, census, "ups", (200.0, 300.0))
+    assert found.window is not None, found.error
+    assert found.window.stick_phases == 6
+    assert found.window.low.value < P3.ups < found.window.high.value
+
+
+def test_a_range_without_the_point_is_refused(
+    ten_pipes: DrillString, p3_census: FamilyCensus, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(ParameterError, match="must hold the census point"):
+        family_windows(ten_pipes, p3_census, "ups", (100.0, 200.0))
+    code = main(["families", "--n", "10", "--eps", "368", "--ups", "246", "--window", "ups",
+                 "--range", "100", "200", "--quiet"])
+    assert code == 2 and "--range" in capsys.readouterr().err
+    code = main(["families", "--n", "10", "--eps", "368", "--ups", "246", "--window", "ups",
+                 "--quiet"])
+    assert code == 2 and "together" in capsys.readouterr().err
+
+
+def test_families_window_writes_each_window_in_the_json(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    code = main(["families", "--n", "10", "--eps", "368", "--ups", "246", "--starts", "6",
+                 "--window", "ups", "--range", "220", "280", "--json", "-", "--quiet"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    document = json.loads(captured.out)
+    assert document["window_along"] == "ups"
+    assert document["families"]
+    for family in document["families"]:
+        window = family["window"]
+        assert window["low"]["value"] < 246.0 < window["high"]["value"]
+        assert window["low"]["stick_phases"] >= 1
+    assert "stable for ups in" in captured.err
