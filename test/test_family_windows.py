@@ -20,9 +20,16 @@ from drillstring_twin.analysis.families import (
     spread_starts,
     stick_slip_families,
 )
-from drillstring_twin.analysis.family_windows import family_windows
+from drillstring_twin.analysis.family_windows import family_curve, family_windows
 from drillstring_twin.cli import main
-from drillstring_twin.model import DrillString, ModelParameters, OperatingPoint, ParameterError
+from drillstring_twin.model import (
+    DrillString,
+    EventKind,
+    ModelParameters,
+    OperatingPoint,
+    ParameterError,
+    Stepper,
+)
 
 P3 = OperatingPoint(ups=246.0, eps=368.0)
 SIX_STICK_START = 289  # of spread_starts(system, P3, 300): a cycle with six stick phases
@@ -114,3 +121,47 @@ def test_families_window_writes_each_window_in_the_json(
         assert window["low"]["value"] < 246.0 < window["high"]["value"]
         assert window["low"]["stick_phases"] >= 1
     assert "stable for ups in" in captured.err
+
+
+def test_a_whole_string_family_is_tracked_across_eps(
+    ten_pipes: DrillString, p3_census: FamilyCensus
+) -> None:
+    cycle = next(f for f in p3_census.families if f.period > 7.0)
+    rows = family_curve(ten_pipes, cycle, [364.0, 372.0], (200.0, 300.0))
+    assert [row.eps for row in rows] == [364.0, 368.0, 372.0]
+    windows = [row.window for row in rows]
+    assert all(w is not None for w in windows)
+    lows = [w.low.value for w in windows if w is not None]
+    highs = [w.high.value for w in windows if w is not None]
+    assert lows == sorted(lows) and highs == sorted(highs)  # the band moves up with eps
+    # the tracked family at eps = 372 is a cycle of the model: periodic under its stepper
+    last = windows[-1]
+    assert last is not None
+    middle = 0.5 * (last.low.value + last.high.value)
+    piece, point = min(
+        ((piece, point) for family in last.families for piece in family.pieces
+         for point in piece.branch.points if point.stable),
+        key=lambda pair: abs(pair[1].param - middle),
+    )
+    orbit = piece.problem.orbit(point.state, point.param)
+    assert orbit.period == pytest.approx(7.3, abs=0.2)
+    stepper = Stepper(ten_pipes, orbit.hybrid_state(ten_pipes), max_step=1e-3)
+    events = stepper.advance(orbit.period - 1e-6, orbit.point)  # just before the break-away
+    assert [e.kind for e in events] == [EventKind.STOP]
+    assert events[0].time == pytest.approx(orbit.segments[0].duration, abs=1e-6)
+    end = ten_pipes.reduced(stepper.state.y)
+    assert np.max(np.abs(end - orbit.section_state)) < 1e-5 * np.max(np.abs(end))
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [(["--curves", "364", "372", "1"], "integer >= 2"),
+     (["--curves", "372", "364", "3"], "A must be less than B"),
+     (["--curves", "364", "372", "2.5"], "integer >= 2")],
+)
+def test_bad_curves_are_refused_before_the_census(
+    capsys: pytest.CaptureFixture[str], extra: list[str], message: str
+) -> None:
+    code = main(["families", "--n", "10", "--eps", "368", "--ups", "246", "--window", "ups",
+                 "--range", "200", "300", "--quiet", *extra])
+    assert code == 2 and message in capsys.readouterr().err

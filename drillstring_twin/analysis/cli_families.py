@@ -15,6 +15,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+import numpy as np
+
 from ..cli_args import (
     EXIT_OK,
     check,
@@ -29,12 +31,19 @@ from ..model import DrillString, ModelParameters, OperatingPoint
 from ..output import text_stream, write_json
 from ..progress_bar import ProgressDisplay
 from .families import DEFAULT_STARTS, FamilySettings, stick_slip_families
-from .family_windows import FamilyWindow, family_windows
+from .family_windows import CurveRow, FamilyWindow, family_curve, family_windows
+from .progress import Stages
 
 
 def _run_families(args: argparse.Namespace) -> int:
     check((args.window is None) == (args.range is None), "--window",
           "give --window and --range together")
+    check(args.curves is None or args.window == "ups", "--curves", "needs --window ups")
+    if args.curves:
+        check_increasing("--curves", args.curves[:2])
+        count = args.curves[2]
+        check(count >= 2 and count == int(count), "--curves",
+              f"K must be an integer >= 2, got {count:g}")
     if args.window:
         held = args.eps if args.window == "eps" else args.ups
         low, high = check_increasing("--range", args.range)
@@ -47,9 +56,18 @@ def _run_families(args: argparse.Namespace) -> int:
     with ProgressDisplay("families", "starts", enabled=not args.quiet) as progress:
         census = stick_slip_families(system, point, args.starts, settings, progress)
     windows: list[FamilyWindow] = []
+    curves: list[list[CurveRow]] = []
     if args.window:
         with ProgressDisplay("families", "families", enabled=not args.quiet) as progress:
             windows = family_windows(system, census, args.window, (low, high), progress)
+    if args.curves:
+        first, last, count = args.curves
+        eps_values = list(np.linspace(first, last, int(count)))
+        with ProgressDisplay("families", "families", enabled=not args.quiet) as progress:
+            stages = Stages(progress, len(census.families))
+            for number, family in enumerate(census.families, start=1):
+                curves.append(family_curve(system, family, eps_values, (low, high)))
+                stages.finish(f"family {number} tracked")
     out = text_stream(args.json)
     print(
         f"n = {args.n}, eps = {args.eps:g}, ups = {args.ups:g}: {census.starts} starts, "
@@ -65,6 +83,8 @@ def _run_families(args: argparse.Namespace) -> int:
         )
         if windows:
             print(f"    {_window_text(args.window, windows[index - 1])}", file=out)
+        for row in curves[index - 1] if curves else []:
+            print(f"    eps {row.eps:9.4g}: {_curve_text(row)}", file=out)
     for label, count in census.counts.items():
         print(f"  {label:<20} {count} starts", file=out)
     for reason in census.reasons:
@@ -73,10 +93,31 @@ def _run_families(args: argparse.Namespace) -> int:
         document = census.to_document()
         for entry, found in zip(document["families"], windows, strict=False):
             entry.update(found.to_document())
+        for entry, rows in zip(document["families"], curves, strict=False):
+            entry["curve"] = [_curve_document(row) for row in rows]
         if args.window:
             document["window_along"] = args.window
         write_json(document, args.json)
     return EXIT_OK
+
+
+def _curve_text(row: CurveRow) -> str:
+    """One row of a family's tracked curve."""
+    if row.window is None:
+        return "not found"
+    low, high = row.window.low, row.window.high
+    return f"ups in [{low.value:.6g} ({low.kind}), {high.value:.6g} ({high.kind})]"
+
+
+def _curve_document(row: CurveRow) -> dict[str, Any]:
+    """JSON of one row of a family's tracked curve (null ends where it was not found)."""
+    if row.window is None:
+        return {"eps": row.eps, "low": None, "high": None}
+    return {
+        "eps": row.eps,
+        "low": {"value": row.window.low.value, "kind": row.window.low.kind},
+        "high": {"value": row.window.high.value, "kind": row.window.high.kind},
+    }
 
 
 def _window_text(vary: str, found: FamilyWindow) -> str:
@@ -120,6 +161,11 @@ def register_cli(subparsers: Any, epilog: str = "") -> None:
     parser.add_argument(
         "--range", type=non_negative_float, nargs=2, metavar=("A", "B"),
         help="with --window: the range of the continued command (must hold the point)",
+    )
+    parser.add_argument(
+        "--curves", type=non_negative_float, nargs=3, metavar=("E1", "E2", "K"),
+        help="with --window ups: track every family's window at K eps values from E1 to E2 "
+        "(its birth and death curves)",
     )
     parser.add_argument(
         "--json", type=json_target, metavar="FILE",

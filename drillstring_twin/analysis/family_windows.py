@@ -1,13 +1,18 @@
 """Every stable stick-slip family at a point, continued: each cycle of a census
 (:mod:`.families`, by simulation) is shot with its own segment sequence and continued both
 ways along one command (:func:`~.periodic.cycle_window`), through its sequence changes, to
-where it is born and dies on that path.
+where it is born and dies on that path; :func:`family_curve` tracks those two ends along
+ups over a list of eps values (the family's birth and death curves in the Fig. 8 plane).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
 
 from ..model import DrillString, ParameterError
 from .families import FamilyCensus, StickSlipCycle
@@ -20,6 +25,8 @@ from .periodic import (
     cycle_window,
 )
 from .progress import ProgressCallback, Stages
+
+FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -75,3 +82,83 @@ def family_windows(
             windows.append(FamilyWindow(cycle, window))
         stages.finish(f"family {number} continued")
     return windows
+
+
+@dataclass(frozen=True)
+class CurveRow:
+    """A family's stable window along ups at one eps (None where it was not found)."""
+
+    eps: float
+    window: CycleWindow | None
+
+
+def _middle_cycle(window: CycleWindow) -> tuple[float, FloatArray, int]:
+    """The stable cycle of ``window``'s continuations nearest the middle of the window: its
+    ups, unknowns and stick phases."""
+    middle = 0.5 * (window.low.value + window.high.value)
+    best: tuple[float, FloatArray, int] | None = None
+    for family in window.families:
+        for piece in family.pieces:
+            for point in piece.branch.points:
+                nearer = best is None or abs(point.param - middle) < abs(best[0] - middle)
+                if point.stable and nearer:
+                    best = (point.param, point.state, piece.problem.stick_phases)
+    assert best is not None  # the window's start cycle is stable
+    return best
+
+
+TRACK_HALVINGS = 4
+"""A step in eps that loses the family is halved up to this many times (to 1/16)."""
+
+
+def _tracked(
+    system: DrillString, window: CycleWindow, eps_from: float, eps_to: float,
+    ups_bounds: tuple[float, float], halvings: int = TRACK_HALVINGS,
+) -> CycleWindow | None:
+    """The family's window at ``eps_to`` from its ``window`` at ``eps_from``: the cycle
+    nearest the middle of the window, corrected at ``eps_to`` and continued; where that
+    fails, through the midpoint of the step (``halvings`` times at most)."""
+    ups, u, phases = _middle_cycle(window)
+    try:
+        return cycle_window(
+            StickSlipProblem(system, CommandPath("ups", eps_to), stick_phases=phases),
+            u, ups, ups_bounds,
+        )
+    except (OrbitError, ArithmeticError, ValueError):
+        if halvings == 0:
+            return None
+    middle = _tracked(system, window, eps_from, 0.5 * (eps_from + eps_to), ups_bounds,
+                      halvings - 1)
+    if middle is None:
+        return None
+    return _tracked(system, middle, 0.5 * (eps_from + eps_to), eps_to, ups_bounds,
+                    halvings - 1)
+
+
+def family_curve(
+    system: DrillString,
+    cycle: StickSlipCycle,
+    eps_values: Sequence[float],
+    ups_bounds: tuple[float, float],
+) -> list[CurveRow]:
+    """The stable windows along ups of the family of ``cycle`` (found at ``cycle.point``) at
+    every eps of ``eps_values``, tracked from the census point outwards (:func:`_tracked`:
+    the family's cycle nearest the middle of the last window, corrected at the next eps and
+    continued, the step halved where that fails). A row is None from the first eps where
+    tracking fails on: the family dies before it, or it moves too fast for a sixteenth of
+    the step (the rows cannot tell which)."""
+    point = cycle.point
+    problem = StickSlipProblem(system, CommandPath("ups", point.eps),
+                               stick_phases=cycle.stick_phases)
+    start = cycle_window(problem, cycle.unknowns, point.ups, ups_bounds)
+    rows: dict[float, CycleWindow | None] = {point.eps: start}
+    for side in (sorted(e for e in eps_values if e > point.eps),
+                 sorted((e for e in eps_values if e < point.eps), reverse=True)):
+        window: CycleWindow | None = start
+        last = point.eps
+        for eps in side:
+            if window is not None:
+                window = _tracked(system, window, last, eps, ups_bounds)
+                last = eps
+            rows[eps] = window
+    return [CurveRow(eps, rows[eps]) for eps in sorted(rows)]
