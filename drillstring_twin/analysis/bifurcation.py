@@ -329,6 +329,8 @@ def _stick_slip(
     name = "stick_slip" if count == 0 else f"stick_slip_{count + 1}"
     for index, piece in enumerate(family.pieces):
         piece_name = name if index == 0 else f"{name}/{index + 1}"
+        if piece.start:
+            diagram.messages.append(f"{piece_name}: starts where {piece.start}")
         record_periodic(diagram, piece_name, piece.branch, piece.problem.stick_phases)
     if family.message != family.pieces[-1].branch.message:
         diagram.messages.append(f"{name}: {family.message}")
@@ -369,6 +371,11 @@ def doubled_branches(
                 start[0], start[1], window, progress=progress, max_pieces=DOUBLED_PIECES
             )
             for index, doubled in enumerate(family.pieces):
+                if doubled.start:
+                    diagram.messages.append(
+                        f"{name if index == 0 else f'{name}/{index + 1}'}: starts where "
+                        f"{doubled.start}"
+                    )
                 record_periodic(
                     diagram, name if index == 0 else f"{name}/{index + 1}", doubled.branch,
                     doubled.problem.stick_phases,

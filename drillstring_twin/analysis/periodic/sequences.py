@@ -77,11 +77,12 @@ that slip phase vanishes."""
 
 @dataclass(frozen=True)
 class FamilyPiece:
-    """One piece of a family: its branch and its problem (``problem.stick_phases`` stick
-    phases per period)."""
+    """One piece of a family: its branch, its problem (``problem.stick_phases`` stick
+    phases per period) and the sequence change it starts at ("" for the first piece)."""
 
     branch: Branch
     problem: StickSlipProblem
+    start: str = ""
 
 
 @dataclass(frozen=True)
@@ -390,28 +391,34 @@ def stick_slip_family(
     piece ends for another reason or ``max_pieces`` pieces are done."""
     settings = options or orbit_continuation_options(bounds)
     pieces: list[FamilyPiece] = []
+    start = ""
     while True:
         branch = continuation(
             problem, seed.u, seed.p, PseudoArclength(), settings, direction=seed.direction,
             name=f"stick_slip ({problem.stick_phases} stick phases)", progress=progress,
             until=until,
         )
-        pieces.append(FamilyPiece(branch, problem))
+        pieces.append(FamilyPiece(branch, problem, start))
         end = branch.special_points[-1] if branch.message.startswith("stopped at") else None
-        if branch.interrupted or len(pieces) >= max_pieces:
+        if branch.interrupted or not branch.points or len(pieces) >= max_pieces:
             return Family(tuple(pieces), branch.message)
         sign = float(np.sign(branch.points[-1].tangent_param)) or 1.0
         last = branch.points[-1]
+        where = f"{problem.param_name} = {last.param:.10g}"
         if problem.stick_phases > 1 and last.monitors["shortest_slip"] < VANISHING_SLIP:
             change = merged_stick_phases(problem, last.state, last.param, sign)
+            start = f"a slip phase vanished at {where}: the stick phases around it merged"
         elif end is None:
             return Family(tuple(pieces), branch.message)
         elif end.type == "GR":
             change = inserted_stick_phase(problem, end)
+            start = f"GR at {where}: a stick phase begins where the bit speed grazed 0"
         elif end.type == "BA":
             change = inserted_slip_phase(problem, end, sign)
+            start = f"BA at {where}: a slip burst begins inside the stick phase"
         elif end.type == "GR-SL" and problem.stick_phases > 1:
             change = removed_stick_phase(problem, end, sign)
+            start = f"GR-SL at {where}: a stick phase vanished, its slip phases merged"
         else:
             return Family(tuple(pieces), branch.message)
         if change is None:
