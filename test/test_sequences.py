@@ -292,3 +292,18 @@ def test_the_stable_window_of_a_cycle_is_the_diagrams_f2_to_grsl(
                      unstable.param, FIG7.bounds)
     with pytest.raises(OrbitError, match="not a stick-slip cycle"):
         stick_phases_of(first.problem.k, stable.state[:-1])
+
+
+def test_a_sequence_change_that_cannot_start_ends_the_family_with_the_reason(
+    fig7_system: DrillString, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from drillstring_twin.analysis.periodic import sequences
+
+    def no_minimum(*args: object) -> float:
+        raise ValueError("the bit speed has no interior minimum in this slip phase")
+
+    monkeypatch.setattr(sequences, "dip_time", no_minimum)
+    family = _first_family(fig7_system, FIG7_PATH, FIG7.bounds)
+    assert len(family.pieces) == 1
+    assert family.message.startswith("stopped at GR,")
+    assert "could not start: the bit speed has no interior minimum" in family.message

@@ -12,14 +12,16 @@ with the new sequence:
   merge (``s -> s - 1``);
 * a slip phase shrinks to zero (``s > 1``; the piece cannot go on, as a slip phase has no
   negative length): the two stick phases around it merge (``s -> s - 1``). The merged
-  stick phase touches break-away inside, a BA point of the shorter sequence.
-
-When a vanishing phase is next to the section, the section moves to another break-away.
+  stick phase touches break-away inside, a BA point of the shorter sequence;
 * **BA**, the reaction touches break-away inside a stick phase: a short slip phase is born
   there (``s -> s + 1``). A slip phase of length 0 makes the problem degenerate (its stop
   condition vanishes to second order), so the new piece starts just past BA
   (:data:`BA_OFFSET`): where the old, now virtual, cycle's reaction first reaches
   break-away the bit slips until it stops, and the stick goes on after that.
+
+When a vanishing phase is next to the section, the section moves to another break-away.
+Backward slip is not followed: a cycle whose reaction reaches backward break-away is not
+admissible, and its piece ends there.
 
 At a period-doubling point PD the cycle traversed twice solves the problem with ``2 s``
 stick phases, and there the Jacobian of the doubled problem has a two-dimensional null
@@ -71,8 +73,6 @@ BURST_STEP = 1e-4
 VANISHING_SLIP = 1e-4
 """A piece that ends with a slip phase shorter than this (nondimensional time) ends where
 that slip phase vanishes."""
-
-
 
 
 @dataclass(frozen=True)
@@ -201,17 +201,12 @@ def inserted_stick_phase(
     j = int(np.argmin([phase.slip.interior_minimum for phase in phases]))
     split = dip_time(problem, phases[j].start, float(durations[2 * j]), p)
     durations[2 * j : 2 * j + 1] = [split, 0.0, durations[2 * j] - split]
-    grown = StickSlipProblem(
-        problem.system, problem.path, problem.options, problem.stick_phases + 1
-    )
-    guess = np.concatenate([u[: problem.k], durations])
     new_stick = problem.k + 2 * j + 1
 
     def growing_stick(tangent: FloatArray) -> float:
         return float(tangent[new_stick])
 
-    seed = start_after_change(grown, guess, p, growing_stick)
-    return None if seed is None else (grown, seed)
+    return _with_phases(problem, u[: problem.k], durations, p, growing_stick)
 
 
 def _rotated(
@@ -399,31 +394,56 @@ def stick_slip_family(
             until=until,
         )
         pieces.append(FamilyPiece(branch, problem, start))
-        end = branch.special_points[-1] if branch.message.startswith("stopped at") else None
         if branch.interrupted or not branch.points or len(pieces) >= max_pieces:
             return Family(tuple(pieces), branch.message)
-        sign = float(np.sign(branch.points[-1].tangent_param)) or 1.0
-        last = branch.points[-1]
-        where = f"{problem.param_name} = {last.param:.10g}"
-        if problem.stick_phases > 1 and last.monitors["shortest_slip"] < VANISHING_SLIP:
-            change = merged_stick_phases(problem, last.state, last.param, sign)
-            start = f"a slip phase vanished at {where}: the stick phases around it merged"
-        elif end is None:
+        try:
+            step = _sequence_change(problem, branch)
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError) as error:
+            return Family(
+                tuple(pieces),
+                f"{branch.message}; the changed segment sequence could not start: {error}",
+            )
+        if step is None:
             return Family(tuple(pieces), branch.message)
-        elif end.type == "GR":
-            change = inserted_stick_phase(problem, end)
-            start = f"GR at {where}: a stick phase begins where the bit speed grazed 0"
-        elif end.type == "BA":
-            change = inserted_slip_phase(problem, end, sign)
-            start = f"BA at {where}: a slip burst begins inside the stick phase"
-        elif end.type == "GR-SL" and problem.stick_phases > 1:
-            change = removed_stick_phase(problem, end, sign)
-            start = f"GR-SL at {where}: a stick phase vanished, its slip phases merged"
-        else:
-            return Family(tuple(pieces), branch.message)
+        start, change = step
         if change is None:
             return Family(
                 tuple(pieces),
                 f"{branch.message}; no admissible cycle with the changed segment sequence there",
             )
         problem, seed = change
+
+
+def _sequence_change(
+    problem: StickSlipProblem, branch: Branch
+) -> tuple[str, tuple[StickSlipProblem, Seed] | None] | None:
+    """The change of segment sequence that ended ``branch`` (what happened, and the next
+    piece's problem and start, None if it has no admissible start), or None when the
+    branch ended for another reason."""
+    last = branch.points[-1]
+    sign = float(np.sign(last.tangent_param)) or 1.0
+    end = branch.special_points[-1] if branch.message.startswith("stopped at") else None
+    where = f"{problem.param_name} = {last.param:.10g}"
+    if problem.stick_phases > 1 and last.monitors["shortest_slip"] < VANISHING_SLIP:
+        return (
+            f"a slip phase vanished at {where}: the stick phases around it merged",
+            merged_stick_phases(problem, last.state, last.param, sign),
+        )
+    if end is None:
+        return None
+    if end.type == "GR":
+        return (
+            f"GR at {where}: a stick phase begins where the bit speed grazed 0",
+            inserted_stick_phase(problem, end),
+        )
+    if end.type == "BA":
+        return (
+            f"BA at {where}: a slip burst begins inside the stick phase",
+            inserted_slip_phase(problem, end, sign),
+        )
+    if end.type == "GR-SL" and problem.stick_phases > 1:
+        return (
+            f"GR-SL at {where}: a stick phase vanished, its slip phases merged",
+            removed_stick_phase(problem, end, sign),
+        )
+    return None
