@@ -17,7 +17,9 @@ ends when it reaches zero: in slip ``s w_b`` (eq. (6): the bit stops), in stick
 
 Time stepping is a fixed-step 5th-order Dormand-Prince Runge-Kutta method; an event inside
 a step is located by safeguarded Newton/regula-falsi iteration on the step length (the
-event function evaluated after a Runge-Kutta step of that length), to ``EVENT_TIME_TOL``.
+event function evaluated after a Runge-Kutta step of that length), to ``EVENT_TIME_TOL``;
+one that close to the step's end, with the end past it too, is placed at the end (no step
+is left shorter than the event resolution, see :func:`_earliest_event`).
 A touch of zero between two positive end values (grazing) is found from the cubic Hermite
 interpolant of the event function and confirmed on the Runge-Kutta flow.
 """
@@ -457,6 +459,13 @@ def _earliest_event(h: float, step: StepStart, y1: FloatArray, f1: FloatArray) -
         if g1 < 0.0 or (g1 == 0.0 and mode != 0):
             # g0 <= 0: the mode began on its own boundary and did not get away from it
             hi = 0.0 if g0 <= 0.0 else _bracketed_root(0.0, g0, h, g1, False, step, which)
+            if hi > 0.0 and h - hi <= EVENT_TIME_TOL:
+                # the step's end is past the zero too and as close to it as the location
+                # tolerance: the event is placed there rather than split off a remainder
+                # shorter than the event resolution, in which the new mode's event function
+                # moves less than its rounding (a bit that has just broken away would seem
+                # to turn backwards, stick again, break away again: a Zeno loop in no time)
+                hi = h
         elif g0 > 0.0 and hermite_interior_minimum(g0, s0 * h, g1, s1 * h)[0] <= 0.0:
             t_min = _bracketed_root(0.0, s0, h, s1, True, step, which)
             g_min, _ = _event_after(t_min, step, which)
