@@ -6,9 +6,9 @@ the basins classify them. Each start that settles on stick-slip is followed with
 real-time :class:`~drillstring_twin.model.Stepper` from break-away to break-away: the
 section is the forward break-away (``w_b = 0``, ``tau_r = mu_sb eps``, eq. (8)); its time
 comes from the exact linear stick flow (eq. (7), :class:`~.periodic.segments.StickFlow`),
-and the stepper stops :data:`LANDING_MARGIN` before it. A cycle closes at the first break-away whose
-reduced state is within ``return_tolerance`` (relative to ``max(1, |x|)``, infinity norm)
-of the first one, after at most ``max_stick_phases`` stick phases. A cycle is then a
+and the stepper lands on it. A cycle closes at the first break-away whose reduced state
+is within ``return_tolerance`` (relative to ``max(1, |x|)``, infinity norm) of the first
+one, after at most ``max_stick_phases`` stick phases. A cycle is then a
 sequence ``(slip_1, stick_1, ..., slip_s, stick_s)`` of durations from its section, with the
 eq. (9) measure (bit angle gained per period). Cycles of several starts that are one orbit
 (same ``s``, same period, one's section on the other's break-aways) are one family; a
@@ -73,11 +73,6 @@ SEARCH_INTERVAL = 0.05
 """Output interval of the stepper while it looks for the next stop or break-away."""
 SHORTEST_STICK = 1e-9
 """A stick phase shorter than this is a graze: the cycle is not a stick-slip sequence."""
-LANDING_MARGIN = 1e-10
-"""The stepper stops this long before the exact break-away (still stuck, the state within
-about ``1e-10 |x'|`` of the section): an interval that ends a hair after a break-away can
-leave a slip step too short to move the bit, which the kernel then reports as an endless
-sequence of failed break-aways (Zeno)."""
 
 
 @dataclass(frozen=True)
@@ -221,7 +216,7 @@ class _Tracer:
 
     def next_break_away(self) -> float:
         """Advance through the next stop to the next forward break-away (the stick flow's
-        break-away time, less :data:`LANDING_MARGIN`); return the time of the stop."""
+        break-away time); return the time of the stop."""
         stop: float | None = None
         checked = False  # whether the stick flow was found to break away (not stuck for good)
         limit = self.stepper.state.time + self.horizon
@@ -269,7 +264,7 @@ class _Tracer:
                 raise _LeftCycleError(UNCLOSED, f"lost the stick phase after tau = {stop:.6g}")
         z = self.system.layout.stick_part(self.system.reduced(saved.y))
         span = kernel_time - saved.time
-        wait = self._stick_root(z, span) - LANDING_MARGIN
+        wait = self._stick_root(z, span)
         self._restart(saved)
         if wait > 0.0:
             self.stepper.advance(wait, self.point)
