@@ -292,6 +292,9 @@ def test_the_stable_window_of_a_cycle_is_the_diagrams_f2_to_grsl(
                      unstable.param, FIG7.bounds)
     with pytest.raises(OrbitError, match="not a stick-slip cycle"):
         stick_phases_of(first.problem.k, stable.state[:-1])
+    two = StickSlipProblem(fig7_system, FIG7_PATH, stick_phases=2)
+    with pytest.raises(OrbitError, match="1 stick phases, the problem 2"):
+        cycle_window(two, stable.state, stable.param, FIG7.bounds)
 
 
 def test_a_sequence_change_that_cannot_start_ends_the_family_with_the_reason(

@@ -93,10 +93,15 @@ def cycle_window(
     options: ContinuationOptions | None = None,
     progress: Progress | None = None,
 ) -> CycleWindow:
-    """The stable window of the family through the cycle ``(u, p)`` of ``problem`` (its
-    ``stick_phases`` match ``u``); each way the continuation stops where the family loses
+    """The stable window of the family through the cycle ``(u, p)`` of ``problem`` (whose
+    ``stick_phases`` must match ``u``); each way the continuation stops where the family loses
     stability. OrbitError when the cycle does not converge at ``p`` or is not stable
     there."""
+    phases = stick_phases_of(problem.k, u)
+    if phases != problem.stick_phases:
+        raise OrbitError(
+            f"the cycle has {phases} stick phases, the problem {problem.stick_phases}"
+        )
     x = at_fixed_command(problem, u, p)
     if x is None:
         raise OrbitError(f"the cycle did not converge at {problem.param_name} = {p:.6g}")
