@@ -126,8 +126,9 @@ def test_families_window_writes_each_window_in_the_json(
 def test_a_whole_string_family_is_tracked_across_eps(
     ten_pipes: DrillString, p3_census: FamilyCensus
 ) -> None:
-    cycle = next(f for f in p3_census.families if f.period > 7.0)
-    rows = family_curve(ten_pipes, cycle, [364.0, 372.0], (200.0, 300.0))
+    found = next(w for w in family_windows(ten_pipes, p3_census, "ups", (200.0, 300.0))
+                 if w.cycle.period > 7.0)
+    rows = family_curve(ten_pipes, found, [364.0, 372.0], (200.0, 300.0))
     assert [row.eps for row in rows] == [364.0, 368.0, 372.0]
     windows = [row.window for row in rows]
     assert all(w is not None for w in windows)

@@ -64,9 +64,9 @@ def _run_families(args: argparse.Namespace) -> int:
         first, last, count = args.curves
         eps_values = list(np.linspace(first, last, int(count)))
         with ProgressDisplay("families", "families", enabled=not args.quiet) as progress:
-            stages = Stages(progress, len(census.families))
-            for number, family in enumerate(census.families, start=1):
-                curves.append(family_curve(system, family, eps_values, (low, high)))
+            stages = Stages(progress, len(windows))
+            for number, found in enumerate(windows, start=1):
+                curves.append(family_curve(system, found, eps_values, (low, high)))
                 stages.finish(f"family {number} tracked")
     out = text_stream(args.json)
     print(

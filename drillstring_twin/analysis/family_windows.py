@@ -137,25 +137,22 @@ def _tracked(
 
 def family_curve(
     system: DrillString,
-    cycle: StickSlipCycle,
+    found: FamilyWindow,
     eps_values: Sequence[float],
     ups_bounds: tuple[float, float],
 ) -> list[CurveRow]:
-    """The stable windows along ups of the family of ``cycle`` (found at ``cycle.point``) at
-    every eps of ``eps_values``, tracked from the census point outwards (:func:`_tracked`:
-    the family's cycle nearest the middle of the last window, corrected at the next eps and
-    continued, the step halved where that fails). A row is None from the first eps where
-    tracking fails on: the family dies before it, or it moves too fast for a sixteenth of
-    the step (the rows cannot tell which)."""
-    point = cycle.point
-    problem = StickSlipProblem(system, CommandPath("ups", point.eps),
-                               stick_phases=cycle.stick_phases)
-    start = cycle_window(problem, cycle.unknowns, point.ups, ups_bounds)
-    rows: dict[float, CycleWindow | None] = {point.eps: start}
-    for side in (sorted(e for e in eps_values if e > point.eps),
-                 sorted((e for e in eps_values if e < point.eps), reverse=True)):
-        window: CycleWindow | None = start
-        last = point.eps
+    """The stable windows along ups of a family of :func:`family_windows` (continued along
+    ups at its census point) at every eps of ``eps_values``, tracked from the census point
+    outwards (:func:`_tracked`: the family's cycle nearest the middle of the last window,
+    corrected at the next eps and continued, the step halved where that fails). A row is
+    None from the first eps where tracking fails on: the family dies before it, or it moves
+    too fast for a sixteenth of the step (the rows cannot tell which); every row is None
+    when the family could not be continued at its census point."""
+    eps0 = found.cycle.point.eps
+    rows: dict[float, CycleWindow | None] = {eps0: found.window}
+    for side in (sorted(e for e in eps_values if e > eps0),
+                 sorted((e for e in eps_values if e < eps0), reverse=True)):
+        window, last = found.window, eps0
         for eps in side:
             if window is not None:
                 window = _tracked(system, window, last, eps, ups_bounds)

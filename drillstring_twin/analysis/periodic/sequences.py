@@ -92,11 +92,6 @@ class Family:
     pieces: tuple[FamilyPiece, ...]
     message: str  # why the last piece ended, or why the next could not start
 
-    @property
-    def interrupted(self) -> bool:
-        """Whether Ctrl-C ended the last piece."""
-        return bool(self.pieces) and self.pieces[-1].branch.interrupted
-
 
 # -- starts on a branch ---------------------------------------------------------------------------
 def null_vectors(problem: StickSlipProblem, u: FloatArray, p: float, count: int) -> FloatArray:
@@ -220,6 +215,15 @@ def _rotated(
     return problem.layout.stick_part(start), pairs[order].copy()
 
 
+def _onwards(sign: float) -> Callable[[FloatArray], float]:
+    """Prefers the tangent that moves the swept command the way ``sign``."""
+
+    def onwards(tangent: FloatArray) -> float:
+        return float(tangent[-1]) * sign
+
+    return onwards
+
+
 def _with_phases(
     problem: StickSlipProblem, section: FloatArray, durations: list[float],
     p: float, preferred: Callable[[FloatArray], float],
@@ -247,10 +251,7 @@ def removed_stick_phase(
     section, pairs = _rotated(problem, u, p, vanishing)
     merged = [pairs[0, 0] + pairs[1, 0], *pairs[1:].ravel()[1:]]
 
-    def onwards(tangent: FloatArray) -> float:
-        return float(tangent[-1]) * sign
-
-    return _with_phases(problem, section, merged, p, onwards)
+    return _with_phases(problem, section, merged, p, _onwards(sign))
 
 
 def merged_stick_phases(
@@ -264,10 +265,7 @@ def merged_stick_phases(
     section, pairs = _rotated(problem, u, p, (vanishing + 1) % problem.stick_phases)
     merged = [*pairs[:-2].ravel(), pairs[-2, 0], pairs[-2, 1] + pairs[-1, 1]]
 
-    def onwards(tangent: FloatArray) -> float:
-        return float(tangent[-1]) * sign
-
-    return _with_phases(problem, section, merged, p, onwards)
+    return _with_phases(problem, section, merged, p, _onwards(sign))
 
 
 def at_fixed_command(

@@ -63,6 +63,7 @@ from ..continuation import (
 )
 from ..progress import ProgressCallback
 from .branches import orbit_continuation_options, simulation_seed
+from .cycle_windows import LOSS_TYPES
 from .limits import _extrapolate, _interrupted
 from .segments import MotorSaturationError, OrbitOptions
 from .shooting import SpeedPath, StickSlipProblem
@@ -72,7 +73,6 @@ FloatArray = NDArray[np.float64]
 SPEED_WINDOW_OK, SPEED_WINDOW_ABSENT, SPEED_WINDOW_PARTIAL, SPEED_WINDOW_FAILED = (
     "ok", "absent", "partial", "failed",
 )
-_LOSS_TYPES = ("F", "PD", "TR", "BP")  # special points where the cycles can lose stability
 _EVENT_TYPES = ("BA", "GR-SL", "BEB", "GR")  # the stick-slip problem's terminal events
 # trial Newton steps may leave the orbit's domain (overflowing propagators): such steps
 # fail and are retried shorter, so numpy's warnings about them are noise
@@ -161,7 +161,7 @@ def _branch_end(branch: Branch, problem: _WatchedProblem) -> _End | None:
     if first_unstable is not None:
         k = first_unstable
         losses = [
-            s for s in branch.special_points if s.type in _LOSS_TYPES and k - 1 <= s.index <= k
+            s for s in branch.special_points if s.type in LOSS_TYPES and k - 1 <= s.index <= k
         ]
         if losses:
             return _End(losses[0].value, losses[0].type, points[k - 1])
