@@ -16,6 +16,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from drillstring_twin.analysis import cli as analysis_cli
 from drillstring_twin.analysis.bifurcation import (
     PAPER_CASES,
     BifurcationDiagram,
@@ -39,6 +40,7 @@ from drillstring_twin.analysis.periodic import (
     stick_slip_family,
     torsional_branch,
 )
+from drillstring_twin.analysis.periodic.branches import orbit_continuation_options
 from drillstring_twin.cli import main as cli_main
 from drillstring_twin.model import (
     DrillString,
@@ -48,6 +50,7 @@ from drillstring_twin.model import (
     Stepper,
 )
 
+FIG6 = PAPER_CASES[1]
 FIG7 = PAPER_CASES[2]
 FIG7_PATH = CommandPath("ups", 180.0)
 
@@ -310,3 +313,55 @@ def test_a_sequence_change_that_cannot_start_ends_the_family_with_the_reason(
     assert len(family.pieces) == 1
     assert family.message.startswith("stopped at GR,")
     assert "could not start: the bit speed has no interior minimum" in family.message
+
+
+# -- Fig. 6's TR4 (178.94): not a torus point of this model --------------------------------
+def test_fig6_has_one_torus_point_where_the_paper_has_tr3_and_tr4(
+    fig7_system: DrillString,
+) -> None:
+    path = CommandPath("eps", 140.0)
+    torsional, problem = torsional_branch(fig7_system, path, FIG6.bounds)
+    assert {p.n_unstable for p in torsional.points} == {1}  # one real multiplier, no TR
+    grazing = grazing_point(torsional)
+    assert grazing is not None
+    fine = orbit_continuation_options(FIG6.bounds, ds=0.05, ds_max=0.05, max_steps=3000)
+    family = stick_slip_family(StickSlipProblem(fig7_system, path),
+                               grazing_seed(grazing, problem.layout), FIG6.bounds, fine)
+    assert len(family.pieces) == 1 and family.message.startswith("stopped at BEB")
+    branch = family.pieces[0].branch
+    low_tr = [s for s in branch.special_points if s.type == "TR" and s.value < 182.0]
+    assert [round(s.value, 2) for s in low_tr] == [179.89]  # between 180.83 and 178.94
+    last_fold = max(s.index for s in branch.special_points if s.type == "F")
+    low = branch.points[last_fold:]
+    above = next(p for p in reversed(low[: low_tr[0].index - last_fold]) if p.param > 179.95)
+    below = next(p for p in low[low_tr[0].index - last_fold :] if p.param < 179.85)
+    assert (above.n_unstable, below.n_unstable) == (7, 5)  # a complex pair moves inside
+    pair = [m for m in below.spectrum if abs(abs(m) - 1.0) < 0.01]
+    assert len(pair) == 2 and all(abs(m.imag) > 0.5 for m in pair)
+    # from there to BEB no multiplier comes back to the unit circle
+    rest = [p for p in low if p.param <= 179.3]
+    assert {p.n_unstable for p in rest} == {5} and rest[-1].param == pytest.approx(175.0)
+    gap = [float(np.min(np.abs(np.abs(p.spectrum) - 1.0))) for p in rest]
+    assert min(gap) > 0.01 and gap == sorted(gap)  # moving away as eps falls
+    stable = [p for p in branch.points[:last_fold] if p.stable and p.param < 182.5]
+    assert max(float(np.max(np.abs(p.spectrum))) for p in stable) < 0.95
+
+
+def test_reproduce_shows_fig6_tr4_not_in_this_model_with_the_evidence(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    code = cli_main(["reproduce", "--figures", "6", "--quiet"])
+    table = capsys.readouterr().out
+    lines = table.splitlines()
+    row = next(i for i, line in enumerate(lines) if line.strip().startswith("TR         178.94"))
+    assert "not in model" in lines[row] and "ok: no TR of this model there" in lines[row]
+    through = [line for line in lines[row + 1 : row + 4] if "through it:" in line]
+    assert [line.split()[2] for line in through] == ["torsional", "stick_slip", "stick_slip"]
+    assert "TR 179.8907 (+0.53 %, matched to 180.83)" in lines[row + 4]
+    assert "Fig. 6 TR 178.94 (not in this model)" in lines[-1]
+    assert code == (1 if "FAIL" in table else 0)
+    original = analysis_cli.absence_evidence
+    monkeypatch.setattr(analysis_cli, "absence_evidence",
+                        lambda *args: original(*args)._replace(holds=False))
+    assert cli_main(["reproduce", "--figures", "6", "--quiet"]) == 1
+    assert "FAIL: evidence lacking" in capsys.readouterr().out

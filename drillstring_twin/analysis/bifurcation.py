@@ -496,7 +496,11 @@ def plot_diagram(diagram: BifurcationDiagram, path: str | Path) -> Path:
 
 @dataclass(frozen=True)
 class PaperCase:
-    """A one-parameter diagram of the paper with its reported bifurcation values."""
+    """A one-parameter diagram of the paper with its reported bifurcation values.
+
+    Of the ``unstable`` values, ``may_be_absent`` ones are shown absent, with the branches
+    through them, and ``not_in_model`` ones (no point of their type in this model) are shown
+    with the evidence of :func:`absence_evidence`, when no computed point is matched."""
 
     figure: str
     n_pipes: int
@@ -505,7 +509,8 @@ class PaperCase:
     bounds: tuple[float, float]
     checked: dict[str, float]  # H, F1, BEB, F2, GR-SL: within 1 % (MODEL_NOTES.md)
     unstable: dict[str, tuple[float, ...]]  # TR and other folds, on unstable branches
-    may_be_absent: tuple[float, ...] = ()  # of ``unstable``: shown absent if not found
+    may_be_absent: tuple[float, ...] = ()
+    not_in_model: tuple[float, ...] = ()  # Fig. 6's TR4: see README, "Why TR4 is not ..."
 
 
 PAPER_CASES = (
@@ -518,7 +523,7 @@ PAPER_CASES = (
         "Fig. 6", 10, "eps", 140.0, (150.0, 230.0),
         {"H": 199.32, "F1": 202.34, "BEB": 175.0, "F2": 199.25, "GR-SL": 178.85},
         {"TR": (198.87, 196.07, 180.83, 178.94), "F": (177.78,)},
-        may_be_absent=(177.78,),
+        may_be_absent=(177.78,), not_in_model=(178.94,),
     ),
     PaperCase(
         "Fig. 7", 10, "ups", 180.0, (115.0, 150.0),
@@ -591,3 +596,61 @@ def branch_through(diagram: BifurcationDiagram, value: float) -> list[tuple[str,
                 level = float(branch.measure[k] + t * (branch.measure[k + 1] - branch.measure[k]))
                 crossings.append((branch.name, level, bool(branch.stable[k])))
     return crossings
+
+
+class Passing(NamedTuple):
+    """Where a periodic branch passes a parameter value, with its Floquet multipliers."""
+
+    branch: str
+    measure: float  # eq. (9), interpolated between the two points around the value
+    stable: bool
+    outside: tuple[int, int]  # multipliers outside the unit circle at those two points
+    nearest: float  # |mu| of the multiplier nearest the unit circle, at the nearer point
+
+
+def spectrum_through(diagram: BifurcationDiagram, value: float) -> list[Passing]:
+    """Every crossing of the parameter ``value`` by a periodic branch (torsional or
+    stick-slip) of ``diagram``, with the multipliers of the points on either side."""
+    passings = []
+    for name, branch in diagram.continuation_branches.items():
+        for a, b in zip(branch.points[:-1], branch.points[1:], strict=True):
+            if a.param == b.param or not min(a.param, b.param) <= value <= max(a.param, b.param):
+                continue
+            t = (value - a.param) / (b.param - a.param)
+            level = a.monitors["measure"] + t * (b.monitors["measure"] - a.monitors["measure"])
+            near = a if abs(a.param - value) <= abs(b.param - value) else b
+            modulus = np.abs(near.spectrum)
+            passings.append(Passing(
+                name, float(level), bool(near.stable), (a.n_unstable, b.n_unstable),
+                float(modulus[np.argmin(np.abs(modulus - 1.0))]) if modulus.size else math.nan,
+            ))
+    return passings
+
+
+class Absence(NamedTuple):
+    """The evidence that a paper value has no point of its type in this model."""
+
+    passings: list[Passing]  # the periodic branches through the value
+    nearest: list[tuple[DiagramPoint, float | None]]  # each with its paper value, if matched
+    holds: bool  # a branch passes, and on none does a multiplier cross the unit circle there
+
+
+def absence_evidence(
+    diagram: BifurcationDiagram, value: float, matches: Sequence[Match]
+) -> Absence:
+    """Why ``value``, matched to no computed point (every point of its type within
+    :data:`MATCH_WINDOW` is matched to another paper value), is not in this model: the
+    multipliers of the periodic branches through it (:func:`spectrum_through`; it holds
+    where the number outside the unit circle is the same on both sides at every passing),
+    and the nearest computed point of each type within :data:`MATCH_WINDOW`."""
+    passings = spectrum_through(diagram, value)
+    matched = {id(m.point): m.paper for m in matches if m.point is not None}
+    nearest = []
+    for kind in dict.fromkeys(p.type for p in diagram.points):
+        point = min((p for p in diagram.points if p.type == kind),
+                    key=lambda p: abs(p.value - value))
+        if abs(point.value - value) <= MATCH_WINDOW * value:
+            nearest.append((point, matched.get(id(point))))
+    nearest.sort(key=lambda item: abs(item[0].value - value))
+    holds = bool(passings) and all(p.outside[0] == p.outside[1] for p in passings)
+    return Absence(passings, nearest, holds)

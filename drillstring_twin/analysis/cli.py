@@ -36,10 +36,12 @@ from ..model.top_drive import GAIN_NAMES
 from ..output import text_stream, write_json
 from ..progress_bar import ProgressDisplay
 from .bifurcation import (
+    MATCH_WINDOW,
     PAPER_CASES,
     BifurcationDiagram,
     Match,
     PaperCase,
+    absence_evidence,
     bifurcation_diagram,
     branch_through,
     checked_value,
@@ -175,9 +177,12 @@ def _run_bifurcation(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _print_case(case: PaperCase, diagram: BifurcationDiagram, elapsed: float) -> bool:
+def _print_case(
+    case: PaperCase, diagram: BifurcationDiagram, elapsed: float
+) -> tuple[bool, list[str]]:
     """The table of one paper case on standard output; whether every checked point is
-    within the tolerance."""
+    within the tolerance, and the paper's values that pass as absent or not in this model
+    (``"Fig. 6 F 177.78 (absent)"``)."""
     fixed_name = "ups" if case.vary == "eps" else "eps"
     print(f"{case.figure}: n = {case.n_pipes}, {fixed_name} = {case.fixed:g}, vary {case.vary}")
     print(f"  {'point':<6} {'paper':>10} {'computed':>12} {'difference':>11}")
@@ -197,22 +202,33 @@ def _print_case(case: PaperCase, diagram: BifurcationDiagram, elapsed: float) ->
         )
     print("  on unstable branches:" if any(case.unstable.values()) else
           "  on unstable branches: none reported")
-    for kind, values in case.unstable.items():
-        for match in matched_points(diagram, kind, values):
-            passed = _print_unstable(case, diagram, kind, match) and passed
+    matches = {kind: matched_points(diagram, kind, found) for kind, found in case.unstable.items()}
+    every = [match for found in matches.values() for match in found]
+    exempt: list[str] = []
+    for kind, found in matches.items():
+        for match in found:
+            ok, note = _print_unstable(case, diagram, kind, match, every)
+            passed = passed and ok
+            if ok and note:
+                exempt.append(f"{case.figure} {kind} {match.paper:g} ({note})")
     pd = [p.value for p in diagram.points if p.type == "PD"]
     if pd:
         print(f"  PD     paper: none; found: {', '.join(f'{v:.3f}' for v in pd)}")
     print(f"  ({elapsed:.1f} s)")
-    return passed
+    return passed, exempt
 
 
 def _print_unstable(
-    case: PaperCase, diagram: BifurcationDiagram, kind: str, match: Match
-) -> bool:
+    case: PaperCase, diagram: BifurcationDiagram, kind: str, match: Match,
+    every: list[Match],
+) -> tuple[bool, str]:
     """One row of the unstable-branch table; whether it passes (within the tolerance, or
-    shown absent where the paper's value may be absent)."""
+    shown absent where the paper's value may be absent, or shown not in this model with
+    the evidence, which must hold, where it is not; ``every`` holds all the case's
+    matches), and how it passes without a point ("absent", "not in this model" or "")."""
     paper, point = match
+    if point is None and paper in case.not_in_model:
+        return _print_not_in_model(diagram, kind, paper, every), "not in this model"
     if point is None:
         if paper in case.may_be_absent:
             passes = branch_through(diagram, paper)
@@ -222,22 +238,47 @@ def _print_unstable(
             ) or "no stick-slip branch"
             print(f"  {kind:<6} {paper:>10.2f} {'absent':>12} {'':>11}   ok: no {kind} there; "
                   f"passing: {where}")
-            return True
+            return True, "absent"
         print(f"  {kind:<6} {paper:>10.2f} {'not found':>12} {'':>11}   FAIL")
-        return False
+        return False, ""
     difference = 100.0 * (point.value - paper) / paper
     ok = abs(difference) <= TOLERANCE_PERCENT
     print(
         f"  {kind:<6} {paper:>10.2f} {point.value:>12.4f} {difference:>+10.2f} %"
         f"   {'ok' if ok else 'FAIL'}  ({point.branch}, M = {point.measure:.4g})"
     )
-    return ok
+    return ok, ""
+
+
+def _print_not_in_model(
+    diagram: BifurcationDiagram, kind: str, paper: float, every: list[Match]
+) -> bool:
+    """The row of a paper value with no point of its type in this model, and the evidence
+    (:func:`~.bifurcation.absence_evidence`) below it; whether the evidence holds."""
+    evidence = absence_evidence(diagram, paper, every)
+    verdict = f"ok: no {kind} of this model there" if evidence.holds else "FAIL: evidence lacking"
+    print(f"  {kind:<6} {paper:>10.2f} {'not in model':>12} {'':>11}   {verdict}")
+    for p in evidence.passings:
+        print(
+            f"{'':9}through it: {p.branch} at M = {p.measure:.4g} "
+            f"({'stable' if p.stable else 'unstable'}): {p.outside[0]} | {p.outside[1]} "
+            f"multipliers outside the unit circle on either side, the nearest to it at "
+            f"|mu| = {p.nearest:.4f}"
+        )
+    nearest = ", ".join(
+        f"{point.type} {point.value:.4f} ({100.0 * (point.value - paper) / paper:+.2f} %"
+        + ("" if to is None else f", matched to {to:.2f}") + ")"
+        for point, to in evidence.nearest
+    )
+    print(f"{'':9}nearest points within {100.0 * MATCH_WINDOW:g} %: {nearest or 'none'}")
+    return evidence.holds
 
 
 def _run_reproduce(args: argparse.Namespace) -> int:
     wanted = {f"Fig. {f}" for f in args.figures}
     cases = [case for case in PAPER_CASES if case.figure in wanted]
     all_passed, interrupted = True, False
+    exempt: list[str] = []
     with _display("reproduce", args.quiet) as display:
         for part, case in enumerate(cases):
             start = time.perf_counter()
@@ -247,8 +288,8 @@ def _run_reproduce(args: argparse.Namespace) -> int:
                 progress=part_of(display, part, len(cases), case.figure),
             )
             with display.paused():  # the table above the bar
-                passed = _print_case(case, diagram, time.perf_counter() - start)
-            all_passed = all_passed and passed
+                passed, without_point = _print_case(case, diagram, time.perf_counter() - start)
+            all_passed, exempt = all_passed and passed, exempt + without_point
             interrupted = diagram.interrupted
             if interrupted:
                 break
@@ -257,7 +298,9 @@ def _run_reproduce(args: argparse.Namespace) -> int:
         return EXIT_INTERRUPTED
     verdict = "all within" if all_passed else "NOT all within"
     print(f"the paper's points: {verdict} {TOLERANCE_PERCENT:g} %"
-          + ("" if all_passed else " (see the FAIL rows)"))
+          + ("" if all_passed else " (see the FAIL rows)")
+          + ("" if not exempt else f"{', except' if all_passed else ';'} those shown without a "
+             f"computed point: {', '.join(exempt)}"))
     return EXIT_OK if all_passed else EXIT_FAILED
 
 
