@@ -18,7 +18,7 @@ from drillstring_twin.analysis import advice as advice_module
 from drillstring_twin.analysis import speed_advice as sa
 from drillstring_twin.analysis.advice import BoundaryLibrary, Command, Level
 from drillstring_twin.analysis.advice_history import ChangeHistory, format_history
-from drillstring_twin.analysis.boundary_model import Provenance
+from drillstring_twin.analysis.provenance import Provenance
 from drillstring_twin.analysis.speed_boundary_file import write_speed_boundaries
 from drillstring_twin.analysis.speed_boundary_model import SpeedBoundaries, SpeedWindowSamples
 from drillstring_twin.analysis.twin_inputs import (

@@ -14,7 +14,8 @@ import pytest
 
 from drillstring_twin.analysis import boundary_file as bf
 from drillstring_twin.analysis import speed_boundary_file as sbf
-from drillstring_twin.analysis.boundary_model import BoundaryCoverageError, Provenance
+from drillstring_twin.analysis.boundary_model import BoundaryCoverageError
+from drillstring_twin.analysis.provenance import Provenance
 from drillstring_twin.analysis.speed_boundary_model import SpeedBoundaries, SpeedWindowSamples
 from drillstring_twin.model import ParameterError, Regime, load_rig
 from drillstring_twin.model.speed_equilibria import hopf_wob, motor_limit_wob, sticking_wob

@@ -49,6 +49,7 @@ from .boundaries import (
     interpolate_boundaries,
 )
 from .boundary_file import BoundaryFileError, read_boundaries
+from .family_bands import FamilyPresence
 from .twin_inputs import ModelCheck, PipeCountTracker, check_twin_model, model_values
 
 FloatArray = NDArray[np.float64]
@@ -379,6 +380,8 @@ class Advice:
     error_bound_nm: float | None = None
     interpolation_note: str = ""
     problems: tuple[str, ...] = field(default_factory=tuple)
+    families: tuple[FamilyPresence, ...] | None = None  # None: not computed for the file
+    time_unit_s: float = math.nan  # seconds per nondimensional time unit (the periods)
 
     def key_values(self) -> dict[str, str]:
         """The advisory's keys and values as text (floats to 9 significant digits)."""
@@ -386,6 +389,8 @@ class Advice:
         values: dict[str, object] = {
             "region": self.region,
             "coexisting_attractors": ",".join(self.attractors),
+            "stick_slip_families": _family_indices(self.families),
+            "stick_slip_period_s": _family_periods(self.families, self.time_unit_s),
             "observed_regime": self.observed_regime,
             "n_pipes": "unknown" if self.n_pipes is None else self.n_pipes,
             "surface_torque_nm": self.command.surface_torque_nm,
@@ -431,9 +436,13 @@ def _level(attractors: frozenset[str], observed: str) -> Level:
 
 
 def _describe(
-    region: str, attractors: tuple[str, ...], observed: str, rec: Recommendation | None
+    region: str, attractors: tuple[str, ...], observed: str, rec: Recommendation | None,
+    families: tuple[FamilyPresence, ...] | None, scale: SIScale,
 ) -> str:
     parts = [f"{region} ({', '.join(attractors) or 'no attractor'})"]
+    if families is not None and len(families) > 1:
+        periods = ", ".join(f"{scale.time_to_si(f.period):.3g}" for f in families)
+        parts.append(f"{len(families)} stick-slip cycles coexist (periods {periods} s)")
     if observed in BAD_REGIMES:
         parts.append(f"{observed} observed")
     elif observed != UNKNOWN:
@@ -450,6 +459,22 @@ def _describe(
     elif rec is not None:
         parts.append("hold: monostable rotation with the margins")
     return "; ".join(parts)
+
+
+def _family_indices(families: tuple[FamilyPresence, ...] | None) -> str:
+    """``stick_slip_families``: the indices of the stable stick-slip families at the point
+    (0 the period-1 family, k band k of the boundary file), or ``unknown``."""
+    if families is None:
+        return UNKNOWN
+    return ",".join(str(f.index) for f in families)
+
+
+def _family_periods(families: tuple[FamilyPresence, ...] | None, time_unit_s: float) -> str:
+    """``stick_slip_period_s``: their periods in seconds, in the same order (``nan`` where
+    unknown), or ``unknown``."""
+    if families is None:
+        return UNKNOWN
+    return ",".join(f"{f.period * time_unit_s:.6g}" for f in families)
 
 
 def assess(
@@ -482,6 +507,7 @@ def assess(
     try:
         region = boundaries.region(eps, ups)
         mono = boundaries.monostable_rotation_torque(eps)
+        families = boundaries.stick_slip_families(eps, ups)
     except (BoundaryCoverageError, ParameterError) as error:
         message = "; ".join([*lead, f"cannot assess {command.surface_torque_nm:.6g} N m, "
                              f"{command.wob_n:.6g} N: {error}"])
@@ -495,7 +521,7 @@ def assess(
     except AdviceError as error:
         failures.append(str(error))
     level = Level.ERROR if lead or failures else _level(region.attractors, observed_regime)
-    text = _describe(region.name, attractors, observed_regime, rec)
+    text = _describe(region.name, attractors, observed_regime, rec, families, scale)
     return replace(
         base, level=level, message="; ".join([*lead, text, *failures]), region=region.name,
         attractors=attractors, margins=curve_margins(boundaries, scale, eps, ups),
@@ -503,7 +529,7 @@ def assess(
         monostable_margin_nm=scale.torque_to_si(ups - mono),
         monostable_margin_n=scale.wob_to_si(mono_wob - eps) if math.isfinite(mono_wob)
         else math.nan,
-        recommendation=rec,
+        recommendation=rec, families=families, time_unit_s=scale.time_unit,
     )
 
 

@@ -46,7 +46,6 @@ from .boundary_model import (
     Curve,
     Interpolation,
     Margin,
-    Provenance,
     Region,
     StickSlipSamples,
     closed_form_curves,
@@ -55,6 +54,7 @@ from .boundary_model import (
 from .boundary_plot import CURVE_STYLES, REGION_COLOURS, plot_boundaries, region_grid
 from .boundary_regions import ATTRACTORS, REGION_NAMES, ROTATION, STICK_SLIP, STICKING
 from .progress import ProgressCallback
+from .provenance import Provenance
 
 __all__ = [
     "ATTRACTORS", "CLOSED_FORM_CURVES", "CURVE_NAMES", "CURVE_STYLES",

@@ -30,12 +30,12 @@ from .boundary_model import (
     Boundaries,
     Curve,
     FloatArray,
-    Provenance,
     StickSlipSamples,
     closed_form_curves,
 )
 from .parallel import Executor, run_tasks
 from .progress import ProgressCallback
+from .provenance import Provenance
 
 DEFAULT_STICK_SLIP_SAMPLES = 26
 

@@ -24,6 +24,9 @@ made with ``si_scale``. Top-level keys::
                               "error_bound_ups": float | null, "note": text}
     provenance                {"command", "package_version", "created_utc",
                                "computation_time_s": {...}, "executor", "interrupted"}
+    stick_slip_families       every stable stick-slip family found by a census, with the
+                              curves where each is born and dies (:mod:`.family_band_records`);
+                              null or absent: not computed (files written before it existed)
     content_sha256            SHA-256 of the canonical JSON of everything else
 
 A curve is ``{"method": text, "eps": [...], "ups": [...], "wob_n": [...],
@@ -67,12 +70,14 @@ from .boundary_model import (
     STICK_SLIP_CURVES,
     Boundaries,
     Curve,
-    Provenance,
     closed_form_curves,
 )
 from .boundary_records import MAX_PIPES
 from .boundary_regions import REGION_RULES
+from .family_band_records import FIELD as FAMILIES_FIELD
+from .family_band_records import bands_record, read_bands
 from .json_fields import FieldError, FieldReader, first_non_finite, shown
+from .provenance import provenance_record
 
 FORMAT_NAME = "drillstring_twin.stability_boundaries"
 FORMAT_VERSION = 1
@@ -159,18 +164,6 @@ def _curve_record(curve: Curve, scale: SIScale) -> dict[str, Any]:
     }
 
 
-def provenance_record(provenance: Provenance) -> dict[str, Any]:
-    """The ``provenance`` record of a boundary file (either format version)."""
-    return {
-        "command": provenance.command,
-        "package_version": provenance.package_version,
-        "created_utc": provenance.created_utc,
-        "computation_time_s": dict(provenance.computation_time_s),
-        "executor": provenance.executor,
-        "interrupted": provenance.interrupted,
-    }
-
-
 def to_document(boundaries: Boundaries) -> dict[str, Any]:
     """The JSON document of ``boundaries`` (with its content hash)."""
     scale = boundaries.si_scale
@@ -209,6 +202,7 @@ def to_document(boundaries: Boundaries) -> dict[str, Any]:
             "note": interpolation.error_bound_note,
         },
         "provenance": provenance_record(provenance),
+        FAMILIES_FIELD: bands_record(boundaries.families, scale),
     }
     document["content_sha256"] = sha256_of(document)
     return document
@@ -423,6 +417,7 @@ def _from_document(
         records.provenance(reader, reader.get(document, "provenance")),
         records.interpolation(reader, reader.get(document, "interpolation")),
         records.fractions(reader, document),
+        read_bands(reader, document, scale, None if stick_slip is None else stick_slip.eps),
     )
     for key, value in (
         ("missing_curves", list(boundaries.missing_curves)), ("complete", boundaries.complete)

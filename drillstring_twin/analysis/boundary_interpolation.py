@@ -21,10 +21,10 @@ from .boundary_model import (
     Boundaries,
     BoundaryCoverageError,
     Interpolation,
-    Provenance,
     StickSlipSamples,
     closed_form_curves,
 )
+from .provenance import Provenance
 
 INTERPOLATION_VARIABLE = "1/n"
 

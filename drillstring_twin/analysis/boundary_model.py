@@ -10,9 +10,7 @@ in :mod:`.boundary_file`.
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
-from importlib.metadata import PackageNotFoundError, version
 from typing import NamedTuple
 
 import numpy as np
@@ -29,6 +27,8 @@ from .boundary_closed_form import (
     rotation_threshold,
 )
 from .boundary_regions import StickSlipWindow, attractor_masks, region_name
+from .family_bands import PRIMARY_FAMILY, FamilyBands, FamilyPresence
+from .provenance import Provenance
 
 FloatArray = NDArray[np.float64]
 
@@ -146,35 +146,6 @@ class StickSlipSamples:
         return Curve(name, self.eps, self.values(name), self.method)
 
 
-def package_version() -> str:
-    """The installed version of this package (``unknown`` when not installed)."""
-    try:
-        return version("drillstring_twin")
-    except PackageNotFoundError:
-        return "unknown"
-
-
-@dataclass(frozen=True)
-class Provenance:
-    """How a set of boundaries was produced."""
-
-    command: str
-    package_version: str
-    created_utc: str
-    computation_time_s: dict[str, float]
-    executor: str = ""
-    interrupted: bool = False
-
-    @classmethod
-    def now(
-        cls, command: str, computation_time_s: dict[str, float], executor: str = "",
-        interrupted: bool = False,
-    ) -> Provenance:
-        """Provenance of boundaries made now by this package."""
-        created = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-        return cls(command, package_version(), created, computation_time_s, executor, interrupted)
-
-
 @dataclass(frozen=True)
 class Interpolation:
     """Boundaries interpolated between pipe counts (only F2 and GR-SL are interpolated;
@@ -228,6 +199,7 @@ class Boundaries:
     provenance: Provenance
     interpolation: Interpolation | None = None
     search_fractions: tuple[float, float] = DEFAULT_SEARCH_FRACTIONS
+    families: FamilyBands | None = None  # the stick-slip families beyond the period-1 one
 
     @property
     def n_pipes(self) -> int:
@@ -290,10 +262,27 @@ class Boundaries:
         return self.stick_slip
 
     def attractors(self, eps: float, ups: float) -> frozenset[Regime]:
-        """The attractors that coexist at ``(eps, ups)`` (rules in :mod:`.boundary_regions`)."""
+        """The attractors that coexist at ``(eps, ups)`` (rules in :mod:`.boundary_regions`;
+        stick-slip also where a family band of :attr:`families` holds the point)."""
         eps, ups = self._check_point(eps, ups)
         window = StickSlipWindow.at(self._require_stick_slip().window(eps))
-        return attractor_masks(self.params, self.q_hopf, eps, ups, window).at()
+        found = attractor_masks(self.params, self.q_hopf, eps, ups, window).at()
+        if self.families is not None and self.families.bands_at(eps, ups):
+            found = found | {Regime.STICK_SLIP}
+        return found
+
+    def stick_slip_families(self, eps: float, ups: float) -> tuple[FamilyPresence, ...] | None:
+        """The stable stick-slip families at ``(eps, ups)``, the period-1 one (index
+        :data:`~.family_bands.PRIMARY_FAMILY`) first; None when the families were not
+        computed for these boundaries."""
+        eps, ups = self._check_point(eps, ups)
+        if self.families is None:
+            return None
+        found = []
+        window = self._require_stick_slip().window(eps)
+        if window is not None and window[0] < ups < window[1]:
+            found.append(FamilyPresence(PRIMARY_FAMILY, self.families.primary_period_at(eps)))
+        return (*found, *self.families.bands_at(eps, ups))
 
     def region(self, eps: float, ups: float) -> Region:
         """Region name and coexisting attractors at ``(eps, ups)``."""
@@ -301,7 +290,8 @@ class Boundaries:
         return Region(region_name(attractors), attractors)
 
     def monostable_rotation_torque(self, eps: float) -> float:
-        """Least ``ups`` above which only constant rotation exists at ``eps``."""
+        """Least ``ups`` above which only constant rotation exists at ``eps`` (above every
+        stick-slip family's band too)."""
         eps, _ = self._check_point(eps, 0.0)
         levels = [
             float(beb_torque(self.params, eps)),
@@ -310,6 +300,10 @@ class Boundaries:
         window = self._require_stick_slip().window(eps)
         if window is not None:
             levels.append(window[1])
+        if self.families is not None:
+            highest = self.families.highest_death(eps)
+            if math.isfinite(highest):
+                levels.append(highest)
         return max(levels)
 
     def margins(self, eps: float, ups: float) -> tuple[Margin, ...]:

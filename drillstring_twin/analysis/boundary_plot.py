@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -56,10 +57,13 @@ def region_grid(
     boundaries: Boundaries, eps: FloatArray, ups: FloatArray
 ) -> NDArray[np.int64]:
     """Region codes (indices into ``REGION_COLOURS``) on the grid ``ups x eps``; without
-    F2/GR-SL the stick-slip attractor is left out (not assessed)."""
+    F2/GR-SL the stick-slip attractor is left out (not assessed); stick-slip includes the
+    bands of the boundaries' other families."""
     names = list(REGION_COLOURS)
     window, known = _windows(boundaries, eps)
     masks = attractor_masks(boundaries.params, boundaries.q_hopf, eps, ups[:, np.newaxis], window)
+    if boundaries.families is not None:
+        masks = replace(masks, stick_slip=masks.stick_slip | boundaries.families.mask(eps, ups))
     codes = region_codes(masks, names)
     return np.where(known, codes, names.index(UNKNOWN))
 
@@ -96,6 +100,12 @@ def plot_boundaries(
     for name, curve in curves.items():
         colour, style = CURVE_STYLES[name]
         axes.plot(curve.eps, curve.ups, label=name, linewidth=1.6, color=colour, linestyle=style)
+    if boundaries.families is not None:
+        label: str | None = "other stick-slip families"
+        for band in boundaries.families.bands:
+            for edge in (band.born, band.dies):
+                axes.plot(boundaries.families.eps, edge, color="black", linewidth=0.6, label=label)
+                label = None
     for k, (e, u) in enumerate(marks, start=1):
         axes.plot(e, u, "k*", markersize=10)
         axes.annotate(f"P{k}", (e, u), textcoords="offset points", xytext=(5, 5))

@@ -16,10 +16,10 @@ from .boundary_model import (
     STICK_SLIP_CURVES,
     Curve,
     Interpolation,
-    Provenance,
     StickSlipSamples,
 )
 from .json_fields import FieldError, FieldReader
+from .provenance import Provenance
 
 RELATIVE_TOLERANCE = 1e-9
 """Relative tolerance of the comparisons of recorded values with recomputed ones."""

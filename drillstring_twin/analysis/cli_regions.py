@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import math
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -63,8 +64,17 @@ from .boundaries import (
     plot_boundaries,
 )
 from .boundary_file import read_boundaries, write_boundaries
+from .boundary_model import Boundaries
 from .cli_speed_regions import add_speed_arguments, run_speed_boundaries, run_speed_region
+from .families import DEFAULT_STARTS, FamilySettings
+from .family_band_compute import (
+    DEFAULT_CENSUS_FRACTIONS,
+    compute_family_bands,
+    default_census_eps,
+)
+from .family_bands import CensusPlan
 from .parallel import Executor
+from .progress import ProgressCallback
 
 
 def _per_pipe_path(template: str, n: int, several: bool, option: str) -> Path:
@@ -89,7 +99,39 @@ def _boundaries_command(args: argparse.Namespace) -> str:
         parts += ["--search-fractions", *(f"{f:g}" for f in args.search_fractions)]
     if args.plot:
         parts += ["--plot", args.plot]
+    if args.families:
+        parts += ["--families", "--family-starts", str(args.family_starts)]
+        if args.census_eps:
+            parts += ["--census-eps", *(f"{e:g}" for e in args.census_eps)]
+        if args.census_fractions:
+            parts += ["--census-fractions", *(f"{f:g}" for f in args.census_fractions)]
     return " ".join(parts)
+
+
+def _with_families(
+    boundaries: Boundaries, args: argparse.Namespace, progress: ProgressCallback
+) -> Boundaries:
+    """``boundaries`` with their stick-slip families (``--families``); on Ctrl-C without
+    them (the file then says they were not computed) and marked as interrupted."""
+    samples = boundaries.stick_slip
+    check(samples is not None, "--families", "needs F2 and GR-SL (not --closed-form-only)")
+    assert samples is not None
+    census_eps = tuple(args.census_eps) if args.census_eps else default_census_eps(samples.eps)
+    for eps in census_eps:
+        check(eps in samples.eps, "--census-eps", f"{eps:g} is not one of the eps samples "
+              f"{samples.eps[0]:g}, {samples.eps[1]:g}, ..., {samples.eps[-1]:g}")
+    plan = CensusPlan(
+        census_eps, tuple(args.census_fractions or DEFAULT_CENSUS_FRACTIONS),
+        args.family_starts, FamilySettings().transient_periods,
+    )
+    try:
+        bands = compute_family_bands(
+            boundaries, plan, _executor(args, "processes"), progress, _boundaries_command(args)
+        )
+    except KeyboardInterrupt:
+        provenance = replace(boundaries.provenance, interrupted=True)
+        return replace(boundaries, provenance=provenance)
+    return replace(boundaries, families=bands)
 
 
 SPEED_ONLY_FLAGS = (
@@ -109,6 +151,7 @@ def _torque_flags(args: argparse.Namespace, required: tuple[tuple[str, str], ...
 
 def _run_boundaries(args: argparse.Namespace) -> int:
     if args.drive == "speed":
+        check(not args.families, "--families", "only with --drive torque")
         return run_speed_boundaries(args)
     _torque_flags(args, (("--n", "n"), ("--eps-range", "eps_range")))
     eps_range = check_increasing("--eps-range", args.eps_range)
@@ -131,6 +174,12 @@ def _run_boundaries(args: argparse.Namespace) -> int:
             ModelParameters(), args.n, eps_range, options,
             _executor(args, "processes"), progress, _boundaries_command(args),
         )
+    if args.families:
+        with ProgressDisplay("families", "tasks", enabled=not args.quiet) as progress:
+            found = {
+                n: _with_families(b, args, progress) if not b.provenance.interrupted else b
+                for n, b in found.items()
+            }
     interrupted = False
     for n, boundaries in found.items():
         path = write_boundaries(boundaries, outputs[n])
@@ -139,6 +188,9 @@ def _run_boundaries(args: argparse.Namespace) -> int:
         print(
             f"n = {n}: wrote {path} (complete: {boundaries.complete}, missing curves: {missing})"
         )
+        if boundaries.families is not None:
+            print(f"n = {n}: {len(boundaries.families.bands)} stick-slip families besides "
+                  "the period-1 one")
         if n in plots:
             plot_boundaries(boundaries, plots[n], marks=[tuple(m) for m in args.mark])
             print(f"n = {n}: plot {plots[n]}")
@@ -162,6 +214,19 @@ def _margin_rows(boundaries: Any, eps: float, ups: float) -> list[dict[str, Any]
     return rows
 
 
+def _family_rows(boundaries: Boundaries, eps: float, ups: float) -> list[dict[str, Any]] | None:
+    """The stable stick-slip families at the point (None: not computed for the file)."""
+    families = boundaries.stick_slip_families(eps, ups)
+    if families is None:
+        return None
+    scale = boundaries.si_scale
+    return [
+        {"index": f.index, "period": _finite(f.period),
+         "period_s": _finite(scale.time_to_si(f.period))}
+        for f in families
+    ]
+
+
 def _finite(value: float) -> float | None:
     return value if math.isfinite(value) else None
 
@@ -180,6 +245,7 @@ def _run_region(args: argparse.Namespace) -> int:
         "ups": args.ups,
         "region": region.name,
         "coexisting_attractors": sorted(region.attractors),
+        "stick_slip_families": _family_rows(boundaries, args.eps, args.ups),
         "monostable_rotation_ups": boundaries.monostable_rotation_torque(args.eps),
         "margins": _margin_rows(boundaries, args.eps, args.ups),
         "interpolation": None
@@ -213,6 +279,15 @@ def _print_region(report: dict[str, Any], interpolation: Any, out: TextIO) -> No
         f"  coexisting attractors: {', '.join(report['coexisting_attractors']) or 'none'}",
         file=out,
     )
+    families = report["stick_slip_families"]
+    if families is None:
+        print("  stick-slip families: not computed for this file", file=out)
+    elif families:
+        listed = ", ".join(
+            f"{row['index']} (period {row['period_s']:.4g} s)" if row["period_s"] is not None
+            else f"{row['index']} (period unknown)" for row in families
+        )
+        print(f"  stick-slip families (0: the period-1 one): {listed}", file=out)
     print(f"  monostable rotation above ups = {report['monostable_rotation_ups']:.4f}", file=out)
     print("  margins (operating point minus curve): ups at this eps, eps at this ups", file=out)
     for row in report["margins"]:
@@ -324,6 +399,22 @@ def register_cli(subparsers: Any, epilog: str = "") -> None:
         "--mark", type=finite_float, nargs=2, action="append", default=[],
         metavar=("EPS", "UPS"),
         help="mark a test point on the plot (repeatable)",
+    )
+    bound.add_argument(
+        "--families", action="store_true",
+        help="also find every stable stick-slip family by simulation at census points and "
+        "record the band where each is stable (minutes to an hour per pipe count)",
+    )
+    bound.add_argument("--family-starts", type=positive_int, default=DEFAULT_STARTS,
+                       help=f"starts per census point (default {DEFAULT_STARTS})")
+    bound.add_argument(
+        "--census-eps", type=non_negative_float, nargs="+", metavar="EPS",
+        help="eps of the census points, among the F2/GR-SL samples (default every 5th)",
+    )
+    bound.add_argument(
+        "--census-fractions", type=finite_float, nargs="+", metavar="F",
+        help="ups of the census points as fractions of the period-1 window (default "
+        + " ".join(f"{f:g}" for f in DEFAULT_CENSUS_FRACTIONS) + ")",
     )
     _add_parallel_options(bound)
     add_speed_arguments(bound, region=False)

@@ -40,10 +40,10 @@ from ..output import text_stream, write_json
 from ..progress_bar import ProgressDisplay
 from ..resources import config_file
 from .boundary_file import BoundaryFileMissingError
-from .boundary_model import Provenance
 from .parallel import Executor, run_tasks
 from .periodic.speed_limits import speed_stick_slip_window
 from .progress import ProgressCallback
+from .provenance import Provenance
 from .speed_boundary_compute import (
     SHIPPED_SPEED_MAPS,
     SpeedMapRange,

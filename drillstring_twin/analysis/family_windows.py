@@ -7,7 +7,7 @@ ups over a list of eps values (the family's birth and death curves in the Fig. 8
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -67,21 +67,32 @@ def family_windows(
         raise ParameterError(
             f"the range [{low:g}, {high:g}] must hold the census point ({vary} = {value:g})"
         )
-    path = CommandPath(vary, census.point.ups if vary == "eps" else census.point.eps)
     windows = []
     stages = Stages(progress, len(census.families))
     for number, cycle in enumerate(census.families, start=1):
-        problem = StickSlipProblem(system, path, stick_phases=cycle.stick_phases)
-        try:
-            window = cycle_window(
-                problem, cycle.unknowns, value, (low, high), progress=stages.note
-            )
-        except (OrbitError, ArithmeticError, ValueError) as error:
-            windows.append(FamilyWindow(cycle, None, str(error)))
-        else:
-            windows.append(FamilyWindow(cycle, window))
+        windows.append(family_window(system, cycle, vary, (low, high), stages.note))
         stages.finish(f"family {number} continued")
     return windows
+
+
+def family_window(
+    system: DrillString,
+    cycle: StickSlipCycle,
+    vary: SweepParameter,
+    bounds: tuple[float, float],
+    note: Callable[[str], None] | None = None,
+) -> FamilyWindow:
+    """The stable window of ``cycle``'s family along ``vary`` from its census point (the
+    other command fixed there), within ``bounds``; ``note`` gets the continuation's steps."""
+    point = cycle.point
+    path = CommandPath(vary, point.ups if vary == "eps" else point.eps)
+    problem = StickSlipProblem(system, path, stick_phases=cycle.stick_phases)
+    value = point.eps if vary == "eps" else point.ups
+    try:
+        window = cycle_window(problem, cycle.unknowns, value, bounds, progress=note)
+    except (OrbitError, ArithmeticError, ValueError) as error:
+        return FamilyWindow(cycle, None, str(error))
+    return FamilyWindow(cycle, window)
 
 
 @dataclass(frozen=True)
@@ -90,6 +101,14 @@ class CurveRow:
 
     eps: float
     window: CycleWindow | None
+
+    @property
+    def middle_period(self) -> float:
+        """The period of the window's stable cycle nearest its middle (NaN: no window)."""
+        if self.window is None:
+            return float("nan")
+        _, u, phases = _middle_cycle(self.window)
+        return float(np.sum(u[u.size - 2 * phases :]))
 
 
 def _middle_cycle(window: CycleWindow) -> tuple[float, FloatArray, int]:

@@ -473,6 +473,9 @@ class SpeedAdvice:
         values: dict[str, object] = {
             "region": self.region,
             "coexisting_attractors": ",".join(self.attractors),
+            # the closed-loop maps follow only the one-stick family (README "Not done")
+            "stick_slip_families": UNKNOWN,
+            "stick_slip_period_s": UNKNOWN,
             "observed_regime": self.observed_regime,
             "n_pipes": "unknown" if self.n_pipes is None else self.n_pipes,
             "drive_mode": "speed",

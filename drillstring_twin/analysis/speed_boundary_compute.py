@@ -20,9 +20,10 @@ import numpy as np
 from ..model import DrillString, ParameterError, Rig
 from ..model.parameters import RAD_S_PER_RPM, check_positive
 from ..model.top_drive import TopDrive
-from .boundary_model import SAMPLE_NOT_COMPUTED, Provenance
+from .boundary_model import SAMPLE_NOT_COMPUTED
 from .periodic.speed_limits import SpeedWindow, speed_stick_slip_windows
 from .progress import ProgressCallback
+from .provenance import Provenance
 from .speed_boundary_model import SpeedBoundaries, SpeedWindowSamples
 
 

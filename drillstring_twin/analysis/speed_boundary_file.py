@@ -60,7 +60,6 @@ from .boundary_file import (
     parameter_record,
     parameters_sha256,
     parse_document,
-    provenance_record,
     read_parameters,
     sha256_of,
     si_record,
@@ -68,6 +67,7 @@ from .boundary_file import (
 )
 from .boundary_model import SAMPLE_ABSENT, SAMPLE_OK, SAMPLE_STATUSES
 from .json_fields import FieldError, FieldReader
+from .provenance import provenance_record
 from .speed_boundary_model import (
     SPEED_CLOSED_FORM_CURVES,
     SPEED_CURVE_NAMES,

@@ -42,11 +42,11 @@ from .boundary_model import (
     SAMPLE_OK,
     SAMPLE_PARTIAL,
     BoundaryCoverageError,
-    Provenance,
     Region,
     nearest_crossing,
 )
 from .boundary_regions import ROTATION, STICK_SLIP, STICKING, region_name
+from .provenance import Provenance
 
 FloatArray = NDArray[np.float64]
 
