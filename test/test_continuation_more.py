@@ -17,9 +17,11 @@ from drillstring_twin.analysis.continuation import (
     Natural,
     PointAnalysis,
     PseudoArclength,
+    continuation,
+)
+from drillstring_twin.analysis.spectrum_tests import (
     SpectrumKind,
     bifurcation_tests,
-    continuation,
     count_unstable,
 )
 
