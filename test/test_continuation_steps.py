@@ -19,6 +19,7 @@ from drillstring_twin.analysis.continuation import (
     continuation,
 )
 from drillstring_twin.analysis.spectrum_tests import (
+    Previous,
     SpectrumKind,
     bifurcation_tests,
     unresolved_step,
@@ -95,10 +96,13 @@ def test_the_default_step_stays_long_away_from_the_boundary() -> None:
 
 
 def _check(base: Sequence[complex], new: Sequence[complex],
-           kind: SpectrumKind = "multipliers", band: float = 0.1) -> str:
+           kind: SpectrumKind = "multipliers", band: float = 0.1, ds: float = 1.0,
+           previous: tuple[Sequence[complex], float] | None = None) -> str:
     a, b = np.array(base, dtype=complex), np.array(new, dtype=complex)
+    before = None if previous is None else Previous(np.array(previous[0], dtype=complex),
+                                                    previous[1])
     return unresolved_step(a, b, kind, (bifurcation_tests(a, kind), bifurcation_tests(b, kind)),
-                           band)
+                           band, ds, before)
 
 
 def test_what_a_step_must_resolve() -> None:
@@ -109,14 +113,29 @@ def test_what_a_step_must_resolve() -> None:
     assert _check([-0.9, 0.9], [-1.1, 1.1]) == ""
     # two through +1: the BP sign is as it was, the count changes by 2
     assert "2 values cross" in _check([0.9, 0.95, 0.1], [1.1, 1.05, 0.1])
-    # a value that closes on the circle from 0.954 to 0.992 (Fig. 6 before its PD pair)
-    assert "distance" in _check([-0.954, 0.3], [-0.992, 0.3])
+    # without the point before, a value may not close on the circle by more than half
+    assert "may have crossed" in _check([-0.954, 0.3], [-0.992, 0.3])
     assert _check([-0.954, 0.3], [-0.992, 0.3], band=0.0) == ""
+    # with it, a straight approach may land close: it has not turned (a fold, a crossing)
+    straight = _check([0.9, 0.3], [0.99, 0.3], ds=0.9, previous=([0.8, 0.3], 1.0))
+    assert straight == ""
+    # Fig. 6 before its PD pair: 0.8 (0.6 before), 0.954, then 0.992 after a step of 1.67;
+    # the approach slows down so much that it may have turned beyond the circle
+    turned = _check([-0.954, 0.3], [-0.992, 0.3], ds=1.67, previous=([-0.8, 0.3], 0.6))
+    assert "may have crossed" in turned
+    # nor does a value leaving the circle on a straight path after a crossing
+    assert _check([1.001, 0.3], [1.03, 0.3], ds=1.0, previous=([0.97, 0.3], 1.0)) == ""
+    # but in a step that changes the count (here a PD), its signs explain the count only up
+    # to pairs, and a value near the circle may not halve its distance either
+    calm = _check([-0.5, 0.96], [-0.6, 0.995], ds=0.6, previous=([-0.45, 0.9], 1.0))
+    assert calm == ""
+    crossing = _check([-0.9, 0.96], [-1.1, 0.995], ds=0.6, previous=([-0.85, 0.9], 1.0))
+    assert "may have crossed" in crossing
     # far from the circle, fast motion is no concern, nor is a collision outside it
     assert _check([10.0, 0.01], [30.0, 0.001]) == ""
     assert _check([1.5 + 0.01j, 1.5 - 0.01j, 0.3], [1.52, 1.48, 0.3]) == ""
     # eigenvalues: the distance is the real part
-    assert "distance" in _check([-0.05 + 1j, -0.05 - 1j], [-0.01 + 1j, -0.01 - 1j],
+    assert "may have crossed" in _check([-0.05 + 1j, -0.05 - 1j], [-0.01 + 1j, -0.01 - 1j],
                                 "eigenvalues")
     # no spectrum, or spectra of different sizes: nothing to compare
     assert _check([], [], "none") == ""

@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 
 from .spectrum_tests import (
     ComplexArray,
+    Previous,
     SpectrumKind,
     SpectrumTest,
     bifurcation_tests,
@@ -479,6 +480,7 @@ def _run(
     branch.points.append(_branch_point(current, kind))
     ds = abs(options.ds)
     first_step = True
+    previous: Previous | None = None
     for step in range(options.max_steps):
         p = float(current.z[-1])
         if progress is not None:
@@ -486,7 +488,9 @@ def _run(
         new = stepper.point_at(current, ds)
         if new is not None and ds > options.ds_min:
             turn = float(np.dot(new.tangent, stepper.weighted(current.tangent)))
-            if turn < math.cos(options.max_turn) or _unresolved(stepper, current, new):
+            if turn < math.cos(options.max_turn) or _unresolved(
+                stepper, current, new, ds, previous
+            ):
                 new = None
         if new is None:
             if ds <= options.ds_min:
@@ -535,6 +539,7 @@ def _run(
         if candidates and until is not None and until(branch):
             branch.message = f"stopped on request after {branch.special_points[-1].type}"
             return
+        previous = Previous(current.analysis.spectrum, ds)
         if new.iterations <= 2:
             ds = min(options.ds_max, ds * options.grow)
         elif new.iterations >= 5:
@@ -544,15 +549,18 @@ def _run(
     branch.message = f"reached max_steps = {options.max_steps}"
 
 
-def _unresolved(stepper: _Stepper, base: _Solution, new: _Solution) -> bool:
-    """Whether the step from ``base`` to ``new`` must be cut so that detection sees every
-    crossing of the stability boundary (:func:`.spectrum_tests.unresolved_step`)."""
+def _unresolved(
+    stepper: _Stepper, base: _Solution, new: _Solution, ds: float, previous: Previous | None
+) -> bool:
+    """Whether the step of arclength ``ds`` from ``base`` to ``new`` (``previous``: the
+    accepted point before ``base``) must be cut so that detection sees every crossing of the
+    stability boundary (:func:`.spectrum_tests.unresolved_step`)."""
     options = stepper.options
     if not (options.resolve_spectrum and options.detect_bifurcations):
         return False
     return bool(unresolved_step(
         base.analysis.spectrum, new.analysis.spectrum, stepper.problem.spectrum_kind,
-        (base.tests, new.tests), options.resolve_band,
+        (base.tests, new.tests), options.resolve_band, ds, previous,
     ))
 
 

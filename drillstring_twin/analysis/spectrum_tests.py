@@ -21,9 +21,14 @@ CROSSINGS = {"H": 2, "TR": 2, "PD": 1, "BP": 1}
 """How many eigenvalues or multipliers cross the stability boundary where each test
 function changes sign (a complex pair for H and TR, one real value for PD and BP)."""
 
+BEND_FRACTION = 0.5
+"""Within a step, the path of a value near the stability boundary may bend towards it by at
+most this fraction of its distance at the nearer end (:func:`unresolved_step`)."""
+
 APPROACH_FACTOR = 2.0
-"""Within a step, a value near the stability boundary may change its distance to it by at
-most this factor (:func:`unresolved_step`)."""
+"""Within a branch's first step, or a step that changes the number of unstable values, a
+value near the stability boundary may change its distance to it by at most this factor
+(:func:`unresolved_step`)."""
 
 
 def count_unstable(spectrum: ComplexArray, kind: SpectrumKind) -> int:
@@ -96,15 +101,24 @@ def boundary_distances(spectrum: ComplexArray, kind: SpectrumKind) -> FloatArray
     return np.zeros(0)
 
 
+class Previous(NamedTuple):
+    """The accepted point before a step's start: its spectrum and its arclength to the start."""
+
+    spectrum: ComplexArray
+    ds: float
+
+
 def unresolved_step(
     base: ComplexArray,
     new: ComplexArray,
     kind: SpectrumKind,
     tests: tuple[Mapping[str, SpectrumTest], Mapping[str, SpectrumTest]],
     band: float,
+    ds: float,
+    previous: Previous | None = None,
 ) -> str:
-    """Why a step from a point with spectrum ``base`` to one with ``new`` (``tests`` at
-    both) does not resolve the change of the spectrum, or ``""`` when it does.
+    """Why a step of arclength ``ds`` from a point with spectrum ``base`` to one with ``new``
+    (``tests`` at both) does not resolve the change of the spectrum, or ``""`` when it does.
 
     Two crossings of the boundary within one step can leave every test function's sign as
     it was, and detection then finds neither. A step is unresolved when
@@ -113,10 +127,20 @@ def unresolved_step(
       sign account for (:data:`CROSSINGS`; a sign change counts where the factor nearest
       to zero is genuine at one end): two torus points, or a torus point beside a neutral
       saddle, within the step;
-    - a value within ``band`` of the boundary (:func:`boundary_distances`) and on the same
-      side of it at both ends changes its distance to it by more than
-      :data:`APPROACH_FACTOR`: from the ends, a near miss and a crossing out and back in
-      look the same, and the step must be cut until the approach is resolved.
+    - a value within ``band`` of the boundary (:func:`boundary_distances`), on the same side
+      of it at both ends, may have crossed it and come back within the step. With the
+      ``previous`` point, the parabola in arclength through the three distances may bend
+      towards the boundary (``c ds^2 / 4``, its largest departure from the chord) by at
+      most :data:`BEND_FRACTION` of the distance at the nearer end. Where along the step it
+      turns is not trusted: a three-point fit places the turn poorly (trusting the fitted
+      parabola's nearest approach misses Fig. 6's PD pair), so the bend counts as if it
+      were at the nearer end. A straight approach, as to a fold or a crossing, passes; one
+      that turns near the boundary is cut until the turn is resolved. Without the previous
+      point, and in a step that changes the number of unstable values (where the signs
+      explain the count only up to pairs: a PD inwards beside a TR outwards whose test
+      function changes sign again at a product of two real multipliers through 1 looks like
+      one PD outwards), the distance may change by at most :data:`APPROACH_FACTOR` within
+      the step.
 
     Values are paired by their rank in :func:`boundary_distances`, which needs no matching
     and is not disturbed by collisions (the rank-ordered distances move no more than any
@@ -138,14 +162,27 @@ def unresolved_step(
         )
     if band <= 0.0:
         return ""
-    same_side = np.isfinite(before) & np.isfinite(after) & ((before > 0.0) == (after > 0.0))
     near = np.minimum(np.abs(before), np.abs(after))
-    far = np.maximum(np.abs(before), np.abs(after))
-    fast = same_side & (near < band) & (far > APPROACH_FACTOR * near)
+    watched = (
+        np.isfinite(before) & np.isfinite(after) & ((before > 0.0) == (after > 0.0))
+        & (near < band)
+    )
+    history = previous is not None and previous.spectrum.size == base.size
+    if previous is not None and history:
+        earlier = boundary_distances(previous.spectrum, kind)
+        with np.errstate(invalid="ignore"):
+            # q(s) = chord(s) + c s (s - ds) through (-previous.ds, 0, ds)
+            c = ((after - before) / ds - (before - earlier) / previous.ds) / (ds + previous.ds)
+            bend = np.sign(before) * c * ds * ds / 4.0  # towards the boundary, at mid-step
+        fast = watched & np.isfinite(earlier) & (bend > BEND_FRACTION * near)
+    else:
+        fast = np.zeros(before.size, dtype=bool)
+    if change or not history:
+        fast |= watched & (np.maximum(np.abs(before), np.abs(after)) > APPROACH_FACTOR * near)
     if np.any(fast):
         k = int(np.argmax(fast))
         return (
-            f"a value's distance to the stability boundary changes from {abs(before[k]):.3g} "
-            f"to {abs(after[k]):.3g} within the step"
+            f"a value at {abs(before[k]):.3g} and {abs(after[k]):.3g} from the stability "
+            f"boundary at the step's ends may have crossed it within the step"
         )
     return ""
