@@ -45,6 +45,7 @@ from drillstring_twin.analysis.boundaries import (
     stick_slip_samples,
 )
 from drillstring_twin.analysis.boundary_file import write_boundaries
+from drillstring_twin.analysis.families import stick_slip_families
 from drillstring_twin.analysis.twin_inputs import (
     UNKNOWN_TWIN_MODEL,
     PipeCountTracker,
@@ -141,6 +142,56 @@ def test_paper_points_p1_p3_are_tristable_as_the_model_says(
     assert advice.level is Level.WARN
     assert advice.attractors == ("constant_rotation", "stick_slip", "bit_sticking")
     assert set(advice.attractors) == reached_attractors(10, eps, ups)
+
+
+# -- every stable stick-slip family (issue 15) ------------------------------------------
+def test_at_p3_the_advisor_reports_every_family_the_census_finds(
+    shipped: BoundaryLibrary,
+) -> None:
+    """The whole-string (period about 7) families that simulation finds at P3 are in the
+    advisory, each with its period, beside the period-1 family (index 0)."""
+    advice = assess(shipped.select(10), SCALE, SETTINGS, _command(368.0, 246.0))
+    values = advice.key_values()
+    indices = values["stick_slip_families"].split(",")
+    periods = [float(p) for p in values["stick_slip_period_s"].split(",")]
+    assert indices[0] == "0" and len(indices) == len(periods) >= 3
+    assert "stick-slip cycles coexist" in advice.message
+    system = DrillString(ModelParameters(n_pipes=10))
+    census = stick_slip_families(system, OperatingPoint(ups=246.0, eps=368.0), 12)
+    whole_string = [f for f in census.families if f.period > 5.0]
+    assert whole_string  # the census of test_families finds two with these starts
+    for family in census.families:
+        seconds = SCALE.time_to_si(family.period)
+        assert any(abs(seconds - p) < 0.01 * seconds for p in periods), (seconds, periods)
+
+
+def test_below_f2_a_family_band_is_stick_slip_that_simulation_reaches(
+    shipped: BoundaryLibrary,
+) -> None:
+    """Where a whole-string band reaches below the period-1 window, the advisor counts
+    stick-slip (the old boundaries did not), and a census there settles on that family."""
+    boundaries = shipped.select(10).boundaries
+    families, samples = boundaries.families, boundaries.stick_slip
+    assert families is not None and samples is not None
+    below = [
+        (float(eps), k, float(born), min(float(dies), float(f2)), float(period))
+        for k, band in enumerate(families.bands, start=1)
+        for eps, born, dies, f2, period in zip(
+            families.eps, band.born, band.dies, samples.f2, band.period, strict=True
+        )
+        if born < f2 - 1.0
+    ]
+    assert below
+    eps, k, born, top, period = below[len(below) // 2]
+    ups = 0.5 * (born + top)  # inside band k, below the period-1 window
+    advice = assess(shipped.select(10), SCALE, SETTINGS, _command(eps, ups))
+    assert "stick_slip" in advice.attractors
+    listed = advice.key_values()["stick_slip_families"].split(",")
+    assert str(k) in listed and "0" not in listed
+    system = DrillString(ModelParameters(n_pipes=10))
+    census = stick_slip_families(system, OperatingPoint(ups=ups, eps=eps), 32)
+    assert any(abs(f.period - period) < 0.01 * period for f in census.families), (
+        eps, ups, period, [f.period for f in census.families])
 
 
 # -- margins -----------------------------------------------------------------------------

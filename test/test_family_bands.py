@@ -277,3 +277,31 @@ def test_region_command_lists_the_families(
     bare = bf.write_boundaries(replace(banded, families=None), tmp_path / "bare.json")
     assert main(["region", "--file", str(bare), "--n", "2", "--eps", "200", "--ups", "115"]) == 0
     assert "stick-slip families: not computed for this file" in capsys.readouterr().out
+
+
+def test_tracks_of_cycles_with_other_stick_phases_merge_where_they_agree() -> None:
+    """Three tracked families, two of them one family (they agree at eps 2), the third found
+    at the same census point with another number of stick phases (groups are told apart by
+    identity: comparing their cycles' arrays would fail): two bands, each row from the
+    track whose census is nearest."""
+    from drillstring_twin.analysis.family_band_compute import Candidate, _merged, _Track
+    from drillstring_twin.analysis.families import StickSlipCycle
+
+    layout = DrillString(ModelParameters(n_pipes=2)).layout
+
+    def track(eps0: float, phases: int, rows: dict[float, tuple[float, float]]) -> _Track:
+        cycle = StickSlipCycle(
+            OperatingPoint(ups=1.0, eps=eps0), layout, np.ones(2 * phases),
+            np.zeros((phases, layout.reduced_size)), 1.0, 0.0,
+        )
+        return _Track(Candidate(cycle, 0.0, 1.0), {
+            e: (e, lo, "F", hi, "F", 7.0) for e, (lo, hi) in rows.items()
+        })
+
+    first = track(1.0, 5, {1.0: (10.0, 11.0), 2.0: (12.0, 13.0)})
+    second = track(3.0, 4, {2.0: (12.0, 13.0), 3.0: (14.0, 15.5)})
+    other = track(1.0, 4, {2.0: (20.0, 21.0)})
+    bands = _merged([other, first, second], [1.0, 2.0, 3.0])
+    assert len(bands) == 2
+    merged = next(b for b in bands if 1.0 in b.rows)
+    assert sorted(merged.rows) == [1.0, 2.0, 3.0] and merged.rows[3.0][3] == 15.5

@@ -159,7 +159,7 @@ def _distinct(candidates: Iterable[Candidate]) -> list[Candidate]:
     return kept
 
 
-@dataclass
+@dataclass(eq=False)
 class _Track:
     """The rows of one tracked family, by eps."""
 
@@ -183,8 +183,7 @@ def _merged(tracks: list[_Track], grid: list[float]) -> list[_Track]:
     groups: list[list[_Track]] = []
     for track in tracks:
         joined = [g for g in groups if any(track.agrees(member) for member in g)]
-        for group in joined:
-            groups.remove(group)
+        groups = [g for g in groups if not any(g is j for j in joined)]  # by identity
         groups.append([track] + [m for g in joined for m in g])
     merged = []
     for group in groups:
