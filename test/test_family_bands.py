@@ -25,8 +25,11 @@ from drillstring_twin.analysis.boundaries import (
     region_grid,
 )
 from drillstring_twin.analysis.boundary_plot import REGION_COLOURS
-from drillstring_twin.analysis.families import stick_slip_families
+from drillstring_twin.analysis.families import StickSlipCycle, stick_slip_families
 from drillstring_twin.analysis.family_band_compute import (
+    Candidate,
+    _merged,
+    _Track,
     compute_family_bands,
     default_census_eps,
 )
@@ -38,6 +41,7 @@ from drillstring_twin.analysis.family_bands import (
 )
 from drillstring_twin.analysis.parallel import Executor
 from drillstring_twin.analysis.provenance import Provenance
+from drillstring_twin.cli import main
 from drillstring_twin.model import DrillString, ModelParameters, OperatingPoint
 
 NAN = math.nan
@@ -262,8 +266,6 @@ def test_default_census_eps_takes_every_fifth_sample_and_the_last() -> None:
 def test_region_command_lists_the_families(
     tmp_path: Path, banded: Boundaries, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from drillstring_twin.cli import main
-
     path = bf.write_boundaries(banded, tmp_path / "b.json")
     argv = ["region", "--file", str(path), "--n", "2", "--eps", "200", "--ups", "115"]
     assert main([*argv, "--json", "-"]) == 0
@@ -284,9 +286,6 @@ def test_tracks_of_cycles_with_other_stick_phases_merge_where_they_agree() -> No
     at the same census point with another number of stick phases (groups are told apart by
     identity: comparing their cycles' arrays would fail): two bands, each row from the
     track whose census is nearest."""
-    from drillstring_twin.analysis.family_band_compute import Candidate, _merged, _Track
-    from drillstring_twin.analysis.families import StickSlipCycle
-
     layout = DrillString(ModelParameters(n_pipes=2)).layout
 
     def track(eps0: float, phases: int, rows: dict[float, tuple[float, float]]) -> _Track:
