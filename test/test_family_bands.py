@@ -304,3 +304,22 @@ def test_tracks_of_cycles_with_other_stick_phases_merge_where_they_agree() -> No
     assert len(bands) == 2
     merged = next(b for b in bands if 1.0 in b.rows)
     assert sorted(merged.rows) == [1.0, 2.0, 3.0] and merged.rows[3.0][3] == 15.5
+
+
+def test_boundaries_command_records_the_families(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "b.json"
+    base = ["boundaries", "--n", "1", "--eps-range", "160", "190", "--samples", "4",
+            "--out", str(out), "--workers", "1", "--quiet", "--families"]
+    assert main([*base, "--census-eps", "165"]) == 2  # not an eps sample
+    assert "--census-eps" in capsys.readouterr().err and not out.exists()
+    assert main([*base[:-1], "--census-fractions", "0.5"]) == 2  # without --families
+    assert "only with --families" in capsys.readouterr().err
+    assert main([*base, "--family-starts", "8", "--census-fractions", "0.5"]) == 0
+    back = bf.read_boundaries(out)
+    assert back.families is not None
+    assert back.families.census == CensusPlan((160.0, 190.0), (0.5,), 8, 60.0)
+    assert np.all(np.isfinite(back.families.primary_period))  # the period-1 family tracked
+    assert "--families --family-starts 8" in back.families.provenance.command
+    assert "stick-slip families besides the period-1 one" in capsys.readouterr().out

@@ -32,6 +32,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any, TextIO
 
+import numpy as np
+
 from ..cli_args import (
     EXIT_INTERRUPTED,
     EXIT_OK,
@@ -117,9 +119,6 @@ def _with_families(
     check(samples is not None, "--families", "needs F2 and GR-SL (not --closed-form-only)")
     assert samples is not None
     census_eps = tuple(args.census_eps) if args.census_eps else default_census_eps(samples.eps)
-    for eps in census_eps:
-        check(eps in samples.eps, "--census-eps", f"{eps:g} is not one of the eps samples "
-              f"{samples.eps[0]:g}, {samples.eps[1]:g}, ..., {samples.eps[-1]:g}")
     plan = CensusPlan(
         census_eps, tuple(args.census_fractions or DEFAULT_CENSUS_FRACTIONS),
         args.family_starts, FamilySettings().transient_periods,
@@ -163,6 +162,13 @@ def _run_boundaries(args: argparse.Namespace) -> int:
     plots = {}
     if args.plot:
         plots = {n: _per_pipe_path(args.plot, n, several, "--plot") for n in args.n}
+    for flag, given in (("--census-eps", args.census_eps),
+                        ("--census-fractions", args.census_fractions)):
+        check(args.families or not given, flag, "only with --families")
+    grid = np.linspace(*eps_range, args.samples or DEFAULT_STICK_SLIP_SAMPLES)
+    for eps in args.census_eps or ():  # before the F2/GR-SL samples are computed
+        check(eps in grid, "--census-eps", f"{eps:g} is not one of the eps samples "
+              f"{grid[0]:g}, {grid[1]:g}, ..., {grid[-1]:g}")
     options = BoundaryOptions(
         stick_slip_samples=args.samples or DEFAULT_STICK_SLIP_SAMPLES,
         with_stick_slip=not args.closed_form_only,

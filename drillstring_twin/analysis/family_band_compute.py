@@ -106,6 +106,7 @@ class TrackTask:
 TrackedRow = tuple[float, float, str, float, str, float]
 """``(eps, born, born_kind, dies, dies_kind, period)`` of a tracked family; NaN and "" where
 it was not found."""
+EMPTY_ROW: TrackedRow = (math.nan, math.nan, "", math.nan, "", math.nan)
 
 
 def tracked_rows(task: TrackTask) -> list[TrackedRow]:
@@ -116,7 +117,7 @@ def tracked_rows(task: TrackTask) -> list[TrackedRow]:
     for row in family_curve(system, start, task.eps_values, task.ups_bounds):
         window = row.window
         if window is None:
-            rows.append((row.eps, math.nan, "", math.nan, "", math.nan))
+            rows.append((row.eps, *EMPTY_ROW[1:]))
         else:
             rows.append((row.eps, window.low.value, window.low.kind, window.high.value,
                          window.high.kind, row.middle_period))
@@ -199,8 +200,7 @@ def _merged(tracks: list[_Track], grid: list[float]) -> list[_Track]:
 
 
 def _band(track: _Track, grid: list[float]) -> FamilyBand:
-    empty: TrackedRow = (math.nan, math.nan, "", math.nan, "", math.nan)
-    rows = [track.rows.get(eps, empty) for eps in grid]
+    rows = [track.rows.get(eps, EMPTY_ROW) for eps in grid]
     cycle = track.candidate.cycle
     return FamilyBand(
         cycle.stick_phases, cycle.point.eps, cycle.point.ups,
@@ -217,6 +217,42 @@ def _off_primary(track: _Track, samples: StickSlipSamples) -> _Track:
         if not (window is not None and _same(row[1], window[0])):
             kept[eps] = row
     return _Track(track.candidate, kept)
+
+
+def _run_census(
+    tasks: list[CensusPointTask], runner: Executor, progress: ProgressCallback | None
+) -> tuple[list[Candidate], list[str]]:
+    """Every candidate of the census tasks, and why families could not be continued."""
+    candidates: list[Candidate] = []
+    failures: list[str] = []
+    for done, (_, (found, failed)) in enumerate(run_tasks(census_candidates, tasks, runner), 1):
+        candidates += found
+        failures += failed
+        if progress is not None:  # the census is the first half of the bar
+            progress(done, 2 * len(tasks), f"census {done}/{len(tasks)}: {len(found)} families")
+    return candidates, failures
+
+
+def _run_tracking(
+    chosen: list[Candidate], params: ModelParameters, grid: list[float],
+    ups_bounds: tuple[float, float], runner: Executor, progress: ProgressCallback | None,
+    census_count: int,
+) -> list[_Track]:
+    """Each chosen candidate tracked over ``grid``, up and down from its census eps (two
+    tasks), in the order of ``chosen``."""
+    tasks = [
+        TrackTask(params, candidate, tuple(side), ups_bounds)
+        for candidate in chosen
+        for side in ([e for e in grid if e > candidate.cycle.point.eps],
+                     [e for e in grid if e < candidate.cycle.point.eps])
+    ]
+    tracks = [_Track(c, {}) for c in chosen]
+    for done, (index, rows) in enumerate(run_tasks(tracked_rows, tasks, runner), start=1):
+        tracks[index // 2].rows.update({row[0]: row for row in rows})
+        if progress is not None:  # the second half of the bar
+            progress(census_count + done * census_count // len(tasks), 2 * census_count,
+                     f"tracked {done}/{len(tasks)}")
+    return tracks
 
 
 def compute_family_bands(
@@ -238,56 +274,32 @@ def compute_family_bands(
     started = time.perf_counter()
     where = f"{runner.describe()}; load average {os.getloadavg()[0]:.2f} at the start"
     grid = [float(e) for e in samples.eps]
-    mu = boundaries.params.mu_sb
-    fractions = boundaries.search_fractions
+    mu, fractions = boundaries.params.mu_sb, boundaries.search_fractions
     ups_bounds = (fractions[0] * mu * grid[0], fractions[1] * mu * grid[-1])
     settings = FamilySettings(transient_periods=plan.transient_periods)
     census_tasks = [
         CensusPointTask(boundaries.params, point, plan.starts, settings, ups_bounds)
         for point in census_points(samples, plan)
     ]
-    candidates: list[Candidate] = []
-    failures: list[str] = []
-    total = 2 * len(census_tasks)
-    for done, (_, (found, failed)) in enumerate(
-        run_tasks(census_candidates, census_tasks, runner), start=1
-    ):
-        candidates += found
-        failures += failed
-        if progress is not None:
-            progress(done, total, f"census {done}/{len(census_tasks)}: {len(found)} families")
+    candidates, failures = _run_census(census_tasks, runner, progress)
     census_seconds = time.perf_counter() - started
 
     primary = [c for c in candidates if _is_primary(c, samples)]
-    others = [c for c in candidates if not _is_primary(c, samples)]
-    chosen = _distinct(others)
+    chosen = _distinct(c for c in candidates if not _is_primary(c, samples))
     if primary:  # the period-1 cycle nearest the middle of the eps range, for its period
         middle = 0.5 * (grid[0] + grid[-1])
         chosen.append(min(primary, key=lambda c: abs(c.cycle.point.eps - middle)))
-    track_tasks = []
-    for candidate in chosen:
-        eps0 = candidate.cycle.point.eps
-        for side in ([e for e in grid if e > eps0], [e for e in grid if e < eps0]):
-            track_tasks.append(TrackTask(boundaries.params, candidate, tuple(side), ups_bounds))
-    tracks = {id(c): _Track(c, {}) for c in chosen}
-    for done, (index, rows) in enumerate(
-        run_tasks(tracked_rows, track_tasks, runner), start=1
-    ):
-        tracks[id(track_tasks[index].candidate)].rows.update({row[0]: row for row in rows})
-        if progress is not None:
-            progress(len(census_tasks) + done * len(census_tasks) // len(track_tasks), total,
-                     f"tracked {done}/{len(track_tasks)}")
-    primary_track = tracks.pop(id(chosen[-1])) if primary else None
+    tracks = _run_tracking(
+        chosen, boundaries.params, grid, ups_bounds, runner, progress, len(census_tasks)
+    )
+    primary_rows = tracks.pop().rows if primary else {}  # appended last to chosen
     bands = [
         _band(track, grid)
-        for track in _merged([_off_primary(t, samples) for t in tracks.values()], grid)
+        for track in _merged([_off_primary(t, samples) for t in tracks], grid)
         if track.rows
     ]
     bands.sort(key=lambda b: (float(np.nanmedian(b.period)), b.census_eps, b.census_ups))
-    nan_row: TrackedRow = (math.nan, math.nan, "", math.nan, "", math.nan)
-    primary_period = np.array([
-        (primary_track.rows.get(e, nan_row) if primary_track else nan_row)[5] for e in grid
-    ])
+    primary_period = np.array([primary_rows.get(e, EMPTY_ROW)[5] for e in grid])
     timing = {
         "census_wall": census_seconds,
         "tracking_wall": time.perf_counter() - started - census_seconds,
