@@ -16,9 +16,10 @@ from drillstring_twin.analysis.continuation import (
     Natural,
     PointAnalysis,
     PseudoArclength,
+    SpectrumKind,
+    bifurcation_tests,
     continuation,
 )
-from drillstring_twin.analysis.spectrum_tests import SpectrumKind, bifurcation_tests
 
 FloatArray = np.ndarray
 

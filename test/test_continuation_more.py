@@ -17,11 +17,9 @@ from drillstring_twin.analysis.continuation import (
     Natural,
     PointAnalysis,
     PseudoArclength,
-    continuation,
-)
-from drillstring_twin.analysis.spectrum_tests import (
     SpectrumKind,
     bifurcation_tests,
+    continuation,
     count_unstable,
 )
 

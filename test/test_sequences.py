@@ -228,21 +228,6 @@ def test_paper_values_are_matched_one_to_one_with_the_least_total_distance() -> 
     assert folds[1].point is None  # F2 is checked on its own, not matched as another fold
 
 
-def test_a_doubtful_value_takes_only_the_points_the_others_leave() -> None:
-    # Fig. 6: TR4 (178.94, not in this model) would otherwise take 179.891 from TR3 and
-    # push TR3 onto the torus point at 188.921 (+4.5 %), which matches no paper value
-    diagram = BifurcationDiagram(10, "eps", 140.0, (150.0, 230.0))
-    diagram.points = [DiagramPoint("TR", "eps", v, 1.0, "stick_slip")
-                      for v in (199.108, 195.791, 188.921, 179.891)]
-    paper = FIG6.unstable["TR"]
-    forced = matched_points(diagram, "TR", paper)
-    assert [m.point.value if m.point else None for m in forced] == [
-        199.108, 195.791, 188.921, 179.891]
-    matched = matched_points(diagram, "TR", paper, FIG6.not_in_model)
-    assert [m.point.value if m.point else None for m in matched] == [
-        199.108, 195.791, 179.891, None]
-
-
 def test_reproduce_checks_the_points_on_unstable_branches(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
@@ -360,43 +345,6 @@ def test_fig6_has_one_torus_point_where_the_paper_has_tr3_and_tr4(
     assert min(gap) > 0.01 and gap == sorted(gap)  # moving away as eps falls
     stable = [p for p in branch.points[:last_fold] if p.stable and p.param < 182.5]
     assert max(float(np.max(np.abs(p.spectrum))) for p in stable) < 0.95
-
-
-def test_fig6_default_steps_resolve_the_pd_pair_and_the_torus_point_between_its_folds(
-    fig7_system: DrillString,
-) -> None:
-    # two crossings within one step of 1.5 leave the test functions' signs unchanged; the
-    # continuation cuts such steps (ContinuationOptions.resolve_spectrum)
-    path = CommandPath("eps", 140.0)
-    torsional, problem = torsional_branch(fig7_system, path, FIG6.bounds)
-    grazing = grazing_point(torsional)
-    assert grazing is not None
-    seed = grazing_seed(grazing, problem.layout)
-
-    def first_piece(resolve: bool) -> Branch:
-        options = orbit_continuation_options(FIG6.bounds, resolve_spectrum=resolve)
-        family = stick_slip_family(StickSlipProblem(fig7_system, path), seed, FIG6.bounds,
-                                   options)
-        assert family.message.startswith("stopped at BEB")
-        return family.pieces[0].branch
-
-    def between(branch: Branch, kind: str) -> list[float]:
-        return sorted(s.value for s in branch.special_points
-                      if s.type == kind and 186.0 < s.value < 196.0)
-
-    unresolved = first_piece(False)
-    assert between(unresolved, "PD") == [] and between(unresolved, "TR") == [
-        pytest.approx(195.791, abs=1e-3)]
-    branch = first_piece(True)
-    assert between(branch, "PD") == pytest.approx([193.642, 194.346], abs=1e-3)
-    assert between(branch, "TR") == pytest.approx([188.921, 195.791], abs=1e-3)
-    for special in branch.special_points:
-        spectrum = branch.points[special.index].spectrum
-        if special.type == "PD":  # a real multiplier at -1
-            assert float(np.min(np.abs(spectrum + 1.0))) < 1e-6
-        if special.type == "TR":  # a complex pair on the unit circle
-            pair = spectrum[np.abs(np.abs(spectrum) - 1.0) < 1e-6]
-            assert pair.size == 2 and float(np.min(np.abs(pair.imag))) > 0.1
 
 
 def test_reproduce_shows_fig6_tr4_not_in_this_model_with_the_evidence(

@@ -13,7 +13,7 @@ doubling PD.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Collection, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -560,49 +560,25 @@ class Match(NamedTuple):
     point: DiagramPoint | None  # None: no point of the type within MATCH_WINDOW
 
 
-def _match_candidates(diagram: BifurcationDiagram, kind: str) -> list[DiagramPoint]:
-    """The computed points a paper value of ``kind`` may be matched to: points of the type
-    on a periodic branch (for F, also folds named F2 other than the checked one)."""
+def matched_points(diagram: BifurcationDiagram, kind: str, values: Sequence[float]) -> list[Match]:
+    """Each paper value of ``kind`` (TR, or F for folds other than F2) matched one to one to
+    a computed point of that type on a periodic branch within :data:`MATCH_WINDOW`, the
+    assignment with the least sum of relative distances
+    (``scipy.optimize.linear_sum_assignment``)."""
     f2 = checked_value(diagram, "F2")
-    return [
+    candidates = [
         p for p in diagram.points
         if (p.branch.startswith("stick_slip") or p.branch == "torsional")
         and (p.type == kind or (kind == "F" and p.type == "F2" and p.value != f2))
     ]
-
-
-def unmatched_points(
-    diagram: BifurcationDiagram, kind: str, matches: Sequence[Match]
-) -> list[DiagramPoint]:
-    """The points of ``kind`` that :func:`matched_points` could have matched but did not."""
-    used = [m.point for m in matches if m.point is not None]
-    return [p for p in _match_candidates(diagram, kind) if all(p is not q for q in used)]
-
-
-def matched_points(
-    diagram: BifurcationDiagram, kind: str, values: Sequence[float],
-    doubtful: Collection[float] = (),
-) -> list[Match]:
-    """Each paper value of ``kind`` (TR, or F for folds other than F2) matched one to one to
-    a computed point of that type on a periodic branch within :data:`MATCH_WINDOW`, the
-    assignment with the least sum of relative distances
-    (``scipy.optimize.linear_sum_assignment``): first of the values not in ``doubtful``, then
-    of the ``doubtful`` ones (a case's values that may be absent or not in the model) to the
-    points left, so that a doubtful value never pushes another onto a farther point."""
-    candidates = _match_candidates(diagram, kind)
-    chosen: dict[int, DiagramPoint] = {}
-    for first in (True, False):
-        rows = [i for i, v in enumerate(values) if (v not in doubtful) == first]
-        free = [p for p in candidates if all(p is not q for q in chosen.values())]
-        if not rows or not free:
-            continue
-        distance = np.array([[abs(p.value - values[i]) / values[i] for p in free] for i in rows])
-        outside = distance > MATCH_WINDOW
-        picked, columns = linear_sum_assignment(np.where(outside, 1e6, distance))
-        chosen.update(
-            (rows[int(r)], free[int(c)])
-            for r, c in zip(picked, columns, strict=True) if not outside[r, c]
-        )
+    if not values or not candidates:
+        return [Match(value, None) for value in values]
+    distance = np.array([[abs(p.value - v) / v for p in candidates] for v in values])
+    outside = distance > MATCH_WINDOW
+    rows, columns = linear_sum_assignment(np.where(outside, 1e6, distance))
+    chosen = {
+        int(i): candidates[int(j)] for i, j in zip(rows, columns, strict=True) if not outside[i, j]
+    }
     return [Match(value, chosen.get(i)) for i, value in enumerate(values)]
 
 

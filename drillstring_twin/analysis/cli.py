@@ -47,7 +47,6 @@ from .bifurcation import (
     checked_value,
     matched_points,
     plot_diagram,
-    unmatched_points,
 )
 from .periodic import SpeedPath
 from .progress import ProgressCallback, part_of
@@ -203,11 +202,7 @@ def _print_case(
         )
     print("  on unstable branches:" if any(case.unstable.values()) else
           "  on unstable branches: none reported")
-    doubtful = case.may_be_absent + case.not_in_model
-    matches = {
-        kind: matched_points(diagram, kind, found, doubtful)
-        for kind, found in case.unstable.items()
-    }
+    matches = {kind: matched_points(diagram, kind, found) for kind, found in case.unstable.items()}
     every = [match for found in matches.values() for match in found]
     exempt: list[str] = []
     for kind, found in matches.items():
@@ -219,13 +214,6 @@ def _print_case(
     pd = [p.value for p in diagram.points if p.type == "PD"]
     if pd:
         print(f"  PD     paper: none; found: {', '.join(f'{v:.3f}' for v in pd)}")
-    others = [
-        f"{kind} {', '.join(f'{p.value:.3f}' for p in unmatched)}"
-        for kind, found in matches.items()
-        if (unmatched := unmatched_points(diagram, kind, found))
-    ]
-    if others:
-        print(f"  also found, matched to no paper value: {'; '.join(others)}")
     print(f"  ({elapsed:.1f} s)")
     return passed, exempt
 

@@ -8,10 +8,7 @@ points only, with stability and monitors, the special points it detected and ref
 (folds ``F`` from the sign of ``dp/ds``; stability changes classified from the spectrum:
 ``H``/``BP`` for eigenvalues, ``TR``/``PD``/``BP`` for multipliers; events where a monitor
 crosses a level, as in COCO), and every Newton failure with the parameter value where it
-happened. A step is cut (down to ``ds_min``) where the tangent turns too far, or where the
-spectrum changes more than the step resolves (:func:`.spectrum_tests.unresolved_step`):
-two crossings within one step leave a test function's sign unchanged, and detection would
-miss both. A run interrupted by Ctrl-C returns what it has computed.
+happened. A run interrupted by Ctrl-C returns what it has computed.
 """
 
 from __future__ import annotations
@@ -19,23 +16,17 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import NamedTuple, Protocol
+from typing import Literal, NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .spectrum_tests import (
-    ComplexArray,
-    Previous,
-    SpectrumKind,
-    SpectrumTest,
-    bifurcation_tests,
-    count_unstable,
-    unresolved_step,
-)
-
 FloatArray = NDArray[np.float64]
+ComplexArray = NDArray[np.complex128]
+SpectrumKind = Literal["eigenvalues", "multipliers", "none"]
 Progress = Callable[[str], None]
+
+_REAL_TOL = 1e-7  # |Im| below this (relative) counts as a real eigenvalue/multiplier
 
 
 class Linearisation(NamedTuple):
@@ -133,8 +124,6 @@ class ContinuationOptions:
     detect_folds: bool = True
     detect_bifurcations: bool = True
     detect_events: bool = True
-    resolve_spectrum: bool = True  # cut a step that does not resolve the spectrum's change
-    resolve_band: float = 0.1  # distance to the stability boundary watched by that check
     refine_tol: float = 1e-10  # arclength width of the final bracket of a special point
     refine_max_iter: int = 40
 
@@ -206,6 +195,63 @@ class Branch:
         return np.array([point.monitors[name] for point in self.points])
 
 
+# -- spectra ------------------------------------------------------------------------------
+def count_unstable(spectrum: ComplexArray, kind: SpectrumKind) -> int:
+    """Eigenvalues with positive real part, or multipliers outside the unit circle."""
+    if kind == "eigenvalues":
+        return int(np.sum(spectrum.real > 0.0))
+    if kind == "multipliers":
+        return int(np.sum(np.abs(spectrum) > 1.0))
+    return 0
+
+
+def _is_real(values: ComplexArray) -> NDArray[np.bool_]:
+    return np.abs(values.imag) <= _REAL_TOL * np.maximum(1.0, np.abs(values))
+
+
+class _Test(NamedTuple):
+    value: float  # changes sign at the crossing
+    genuine: bool  # the factor nearest to zero is of the kind the label names
+
+
+def _product_test(genuine: Sequence[float], other: Sequence[float]) -> _Test:
+    """Sign of the product of all factors, magnitude of the smallest one."""
+    factors = np.array([*genuine, *other], dtype=float)
+    if factors.size == 0:
+        return _Test(1.0, False)
+    sign = -1.0 if int(np.sum(factors < 0.0)) % 2 else 1.0
+    nearest = int(np.argmin(np.abs(factors)))
+    return _Test(sign * float(abs(factors[nearest])), nearest < len(genuine))
+
+
+def bifurcation_tests(spectrum: ComplexArray, kind: SpectrumKind) -> dict[str, _Test]:
+    """Test functions of the stability boundary, smooth along a branch.
+
+    Multipliers: ``TR`` from ``prod_{i<j} (mu_i mu_j - 1)`` (zero on a complex pair on the
+    unit circle, or at a neutral saddle of two reciprocal real multipliers, which is not
+    ``genuine``), ``PD`` from ``prod (1 + mu)``, ``BP`` from ``prod (mu - 1)``.
+    Eigenvalues: ``H`` from ``prod_{i<j} (lambda_i + lambda_j)``, ``BP`` from ``prod lambda``.
+    Each value has the sign of its product and the size of the factor nearest to zero, so
+    collisions of eigenvalues on the real axis do not change its sign.
+    """
+    real = _is_real(spectrum)
+    reals = np.sort(spectrum[real].real)
+    upper = spectrum[~real & (spectrum.imag > 0.0)]
+    i, j = np.triu_indices(reals.size, k=1)
+    if kind == "eigenvalues":
+        return {
+            "H": _product_test(list(2.0 * upper.real), list(reals[i] + reals[j])),
+            "BP": _product_test(list(reals), []),
+        }
+    if kind == "multipliers":
+        return {
+            "TR": _product_test(list(np.abs(upper) ** 2 - 1.0), list(reals[i] * reals[j] - 1.0)),
+            "PD": _product_test(list(1.0 + reals), []),
+            "BP": _product_test(list(reals - 1.0), []),
+        }
+    return {}
+
+
 # -- the continuation ---------------------------------------------------------------------
 @dataclass
 class _Solution:
@@ -217,7 +263,7 @@ class _Solution:
     analysis: PointAnalysis
     n_unstable: int
     iterations: int
-    tests: dict[str, SpectrumTest]
+    tests: dict[str, _Test]
 
 
 class _Stepper:
@@ -480,17 +526,14 @@ def _run(
     branch.points.append(_branch_point(current, kind))
     ds = abs(options.ds)
     first_step = True
-    previous: Previous | None = None
     for step in range(options.max_steps):
         p = float(current.z[-1])
         if progress is not None:
             progress(f"{branch.name}: step {step}, {branch.param} = {p:.6g}, ds = {ds:.3g}")
         new = stepper.point_at(current, ds)
-        if new is not None and ds > options.ds_min:
+        if new is not None:
             turn = float(np.dot(new.tangent, stepper.weighted(current.tangent)))
-            if turn < math.cos(options.max_turn) or _unresolved(
-                stepper, current, new, ds, previous
-            ):
+            if turn < math.cos(options.max_turn) and ds > options.ds_min:
                 new = None
         if new is None:
             if ds <= options.ds_min:
@@ -539,7 +582,6 @@ def _run(
         if candidates and until is not None and until(branch):
             branch.message = f"stopped on request after {branch.special_points[-1].type}"
             return
-        previous = Previous(current.analysis.spectrum, ds)
         if new.iterations <= 2:
             ds = min(options.ds_max, ds * options.grow)
         elif new.iterations >= 5:
@@ -547,21 +589,6 @@ def _run(
         current = new
         first_step = False
     branch.message = f"reached max_steps = {options.max_steps}"
-
-
-def _unresolved(
-    stepper: _Stepper, base: _Solution, new: _Solution, ds: float, previous: Previous | None
-) -> bool:
-    """Whether the step of arclength ``ds`` from ``base`` to ``new`` (``previous``: the
-    accepted point before ``base``) must be cut so that detection sees every crossing of the
-    stability boundary (:func:`.spectrum_tests.unresolved_step`)."""
-    options = stepper.options
-    if not (options.resolve_spectrum and options.detect_bifurcations):
-        return False
-    return bool(unresolved_step(
-        base.analysis.spectrum, new.analysis.spectrum, stepper.problem.spectrum_kind,
-        (base.tests, new.tests), options.resolve_band, ds, previous,
-    ))
 
 
 def _refine_bound(

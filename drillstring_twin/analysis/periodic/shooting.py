@@ -47,8 +47,8 @@ from ..continuation import (
     Linearisation,
     MonitorEvent,
     PointAnalysis,
+    SpectrumKind,
 )
-from ..spectrum_tests import SpectrumKind
 from .segments import (
     OrbitOptions,
     OrbitSegment,

@@ -59,9 +59,9 @@ from ..continuation import (
     Progress,
     PseudoArclength,
     continuation,
+    count_unstable,
 )
 from ..progress import ProgressCallback
-from ..spectrum_tests import count_unstable
 from .branches import orbit_continuation_options, simulation_seed
 from .cycle_windows import LOSS_TYPES
 from .limits import _extrapolate, _interrupted
