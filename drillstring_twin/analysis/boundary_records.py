@@ -150,9 +150,8 @@ def interpolation(reader: FieldReader, record: Any) -> Interpolation | None:
     )
 
 
-def provenance(reader: FieldReader, record: Any) -> Provenance:
-    """The provenance record."""
-    where = "provenance"
+def provenance(reader: FieldReader, record: Any, where: str = "provenance") -> Provenance:
+    """The provenance record at field ``where``."""
     record = reader.object(record, where)
     times = reader.object(
         reader.get(record, "computation_time_s", where), f"{where}.computation_time_s"

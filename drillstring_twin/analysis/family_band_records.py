@@ -157,5 +157,5 @@ def read_bands(
     return FamilyBands(
         eps, primary, bands, _plan(reader, reader.get(record, "census", FIELD)),
         reader.text(reader.get(record, "method", FIELD), f"{FIELD}.method"),
-        records.provenance(reader, reader.get(record, "provenance", FIELD)),
+        records.provenance(reader, reader.get(record, "provenance", FIELD), f"{FIELD}.provenance"),
     )
