@@ -586,3 +586,22 @@ def test_replay_plan_places_commands_on_steps_without_ros() -> None:
     for names in (["rotary_table", "collar", "bit"], ["rotary_table", "pipe_2", "collar", "bit"]):
         with pytest.raises(BagError, match="drill string"):
             plan_replay(joint_series(names, 40), wrench, torque, no_wob)
+
+
+@pytest.mark.parametrize("logged_at", [14, 19, 25])
+def test_replay_plan_finds_a_command_applied_steps_away_from_its_log_time(logged_at: int) -> None:
+    """On a loaded machine the states and the commands reach the recorder by different
+    topics, several steps apart; the step comes from the applied value the simulator
+    published (the table effort changes at sample 20, step 21), wherever the log time is.
+    A rejected and a repeated command change nothing visible and keep their guesses."""
+    joints = joint_series(disk_names(2), 40)
+    wrench = WrenchSeries(joints.log_ns, joints.stamp_s, np.zeros(40), np.full(40, 30000.0))
+    log_ns = joints.log_ns[[logged_at, 30, 33]] + MS
+    torque = ScalarSeries(log_ns, np.array([3300.0, -1.0, 3300.0]))
+    no_wob = ScalarSeries(np.array([], dtype=np.int64), np.array([]))
+    plan = plan_replay(joints, wrench, torque, no_wob)
+    assert plan.commands == {
+        21: [("surface_torque", 3300.0)],
+        32: [("surface_torque", -1.0)],
+        35: [("surface_torque", 3300.0)],
+    }

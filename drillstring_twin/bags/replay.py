@@ -5,9 +5,9 @@ at which simulator step each command took effect; :mod:`drillstring_twin.nodes.r
 drives a fresh simulator node with the plan and compares.
 
 The step of a command is the step of the first ``joint_states`` message the recorder
-received after it, corrected by a step when the applied values the simulator published
-(the table effort of ``joint_states``, the WOB of ``bit_torque``) show it took effect one
-step off. What the bag does not hold is left to the simulator's defaults, except: the
+received after it, corrected when the applied values the simulator published
+(the table effort of ``joint_states``, the WOB of ``bit_torque``) show it took effect some
+steps off. What the bag does not hold is left to the simulator's defaults, except: the
 number of pipes (the joint names), the publish rate (the stamps) and the commands in force
 at the first recorded state (its table effort and the WOB of ``bit_torque``).
 """
@@ -67,19 +67,32 @@ def _pairs(series: ScalarSeries) -> tuple[list[int], list[float]]:
     return series.log_ns.tolist(), series.value.tolist()
 
 
-def _effect_index(applied: FloatArray, value: float, guess: int) -> int:
-    """The recorded sample at which a command took effect.
+def _effect_indices(applied: FloatArray, guesses: list[int], values: list[float]) -> list[int]:
+    """The recorded sample at which each command of one kind took effect.
 
-    ``guess`` is the first sample the recorder received after the command. The simulator
-    may have applied it one step later (it arrived while that step ran) or, with delivery
-    jitter, one earlier; the applied values it published (the table effort, the WOB of
-    bit_torque) show which: the sample where the applied value changes to ``value``. A
-    command that changes nothing visible (same value, or rejected) keeps the guess.
+    ``guesses`` (in the order the recorder logged the commands) are the first samples the
+    recorder received after each command. On a loaded machine the simulator may apply a
+    command several steps before or after that guess, because the command and the states
+    reach the recorder by different topics. Only command k can change the applied value
+    (the table effort, the WOB of bit_torque) between the effect of command k - 1 and the
+    guess of command k + 1, so its effect is the change of the applied value to its value
+    nearest the guess in that range. A command that changes nothing visible (same value,
+    or rejected) keeps its guess.
     """
-    for index in range(max(guess - 1, 1), min(guess + 3, applied.size)):
-        if applied[index] == value and applied[index - 1] != value:
-            return index
-    return guess
+    effects: list[int] = []
+    for k, (guess, value) in enumerate(zip(guesses, values, strict=True)):
+        low = effects[-1] + 1 if effects else 1
+        high = min(guesses[k + 1] if k + 1 < len(guesses) else applied.size, applied.size)
+        changes = [
+            index
+            for index in range(low, high)
+            if applied[index] == value and applied[index - 1] != value
+        ]
+        if changes:
+            effects.append(min(changes, key=lambda index: (abs(index - guess), index)))
+        else:
+            effects.append(max(guess, effects[-1] if effects else 0))
+    return effects
 
 
 def _stamps_ns(stamp_s: FloatArray) -> IntArray:
@@ -131,11 +144,18 @@ def plan_replay(
         + [(int(t), 1, "wob", float(v)) for t, v in zip(*_pairs(wob), strict=True)]
     )
     applied = {"surface_torque": joints.effort[:, 0], "wob": recorded_wob}
+    effects: list[tuple[int, int, str, float]] = []
+    for kind in ("surface_torque", "wob"):
+        mine = [(log_ns, value) for log_ns, _, k, value in merged if k == kind]
+        guesses = [int(np.searchsorted(joints.log_ns, t, side="right")) for t, _ in mine]
+        values = [value for _, value in mine]
+        for (log_ns, value), index in zip(
+            mine, _effect_indices(applied[kind], guesses, values), strict=True
+        ):
+            effects.append((index, log_ns, kind, value))
     commands: dict[int, list[Command]] = {}
     before_first = after_last = 0
-    for log_ns, _, kind, value in merged:
-        guess = int(np.searchsorted(joints.log_ns, log_ns, side="right"))
-        index = _effect_index(applied[kind], value, guess)
+    for index, _, kind, value in sorted(effects):
         if index == 0:
             before_first += 1  # its effect is part of the state the replay starts from
         elif index == joints.log_ns.size:
