@@ -306,6 +306,36 @@ def test_tracks_of_cycles_with_other_stick_phases_merge_where_they_agree() -> No
     assert sorted(merged.rows) == [1.0, 2.0, 3.0] and merged.rows[3.0][3] == 15.5
 
 
+def test_a_track_that_slipped_onto_another_family_is_not_merged_with_it() -> None:
+    """Two families found at the same census eps 5 (different windows there); tracked
+    down, the second slipped onto the first's family at eps 3 and 2. They are two bands,
+    not one: the first keeps eps 2-5; the second keeps only the rows where it differs, and
+    a third track of the first family (census eps 1, agreeing wherever both are found)
+    joins the first's band."""
+    layout = DrillString(ModelParameters(n_pipes=2)).layout
+
+    def track(eps0: float, starts: int, rows: dict[float, tuple[float, float]]) -> _Track:
+        cycle = StickSlipCycle(
+            OperatingPoint(ups=1.0, eps=eps0), layout, np.ones(2),
+            np.zeros((1, layout.reduced_size)), 1.0, 0.0, starts,
+        )
+        return _Track(Candidate(cycle, 0.0, 1.0), {
+            e: (e, lo, "F", hi, "F", 4.0) for e, (lo, hi) in rows.items()
+        })
+
+    first = track(5.0, 9, {2.0: (12.0, 13.0), 3.0: (14.0, 15.0), 5.0: (18.0, 19.0)})
+    jumped = track(5.0, 3, {2.0: (12.0, 13.0), 3.0: (14.0, 15.0), 4.0: (17.0, 21.0),
+                            5.0: (18.5, 23.0)})
+    third = track(1.0, 1, {1.0: (10.0, 11.0), 2.0: (12.0, 13.0)})
+    bands = _merged([jumped, first, third], [1.0, 2.0, 3.0, 4.0, 5.0])
+    assert len(bands) == 2
+    kept = next(b for b in bands if 2.0 in b.rows)
+    assert sorted(kept.rows) == [1.0, 2.0, 3.0, 5.0] and kept.rows[5.0][3] == 19.0
+    assert kept.candidate.cycle.starts == 9
+    other = next(b for b in bands if 2.0 not in b.rows)
+    assert sorted(other.rows) == [4.0, 5.0] and other.rows[5.0][3] == 23.0
+
+
 def test_boundaries_command_records_the_families(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -9,9 +9,11 @@
 3. Every remaining family, and one period-1 cycle (for its period), is tracked over the
    stick-slip samples' eps, up and down from its census eps as two tasks
    (:func:`.family_windows.family_curve`).
-4. Tracked families that agree at an eps where both are found are one band; where a
-   tracked window is the period-1 window (the tracking slipped onto that family) the row
-   is dropped.
+4. Where a tracked window is the period-1 window (the tracking slipped onto that family)
+   the row is dropped. Two tracks that agree at some eps and differ at others are two
+   families, and one of them slipped onto the other's: the rows where they agree stay
+   with the track whose census eps is nearer. Tracks that agree wherever both found a
+   family, and somewhere, are one band.
 
 The census is a lower bound: a family no start reaches is not found.
 """
@@ -167,23 +169,51 @@ class _Track:
     candidate: Candidate
     rows: dict[float, TrackedRow]
 
-    def agrees(self, other: _Track) -> bool:
+    def comparison(self, other: _Track) -> tuple[list[float], list[float]]:
+        """The eps where both tracks found a family: where they agree, where they do not."""
+        agree: list[float] = []
+        differ: list[float] = []
         for eps, row in self.rows.items():
             theirs = other.rows.get(eps)
-            if (
-                theirs is not None and not math.isnan(row[1]) and not math.isnan(theirs[1])
-                and _same(row[1], theirs[1]) and _same(row[3], theirs[3])
-            ):
-                return True
-        return False
+            if theirs is None or math.isnan(row[1]) or math.isnan(theirs[1]):
+                continue
+            same = _same(row[1], theirs[1]) and _same(row[3], theirs[3])
+            (agree if same else differ).append(eps)
+        return agree, differ
+
+    def distance(self, eps: float) -> float:
+        """How far ``eps`` is from this track's census eps."""
+        return abs(self.candidate.cycle.point.eps - eps)
+
+
+def _without_jumps(tracks: list[_Track]) -> list[_Track]:
+    """The tracks without the rows where one has stepped onto another's family.
+
+    Two tracks that agree at some eps and differ at others are two families, one of which
+    the tracking followed onto the other (a family that moves fast or ends between two eps
+    samples): where they agree, the row stays with the track whose census eps is nearer
+    (the one with more starts where both are as near) and the other loses it.
+    """
+    kept = [_Track(t.candidate, dict(t.rows)) for t in tracks]
+    for i, first in enumerate(kept):
+        for second in kept[i + 1 :]:
+            agree, differ = first.comparison(second)
+            if not (agree and differ):
+                continue
+            for eps in agree:
+                ranks = [(t.distance(eps), -t.candidate.cycle.starts) for t in (first, second)]
+                del (second if ranks[0] <= ranks[1] else first).rows[eps]
+    return kept
 
 
 def _merged(tracks: list[_Track], grid: list[float]) -> list[_Track]:
-    """Tracks that agree somewhere are one band: at each eps the row of the member whose
-    census eps is nearest (among those that found the family there)."""
+    """Tracks of one family (they agree wherever both found one, and somewhere) are one
+    band, after :func:`_without_jumps`: at each eps the row of the member whose census eps
+    is nearest (among those that found the family there)."""
+    tracks = _without_jumps(tracks)
     groups: list[list[_Track]] = []
     for track in tracks:
-        joined = [g for g in groups if any(track.agrees(member) for member in g)]
+        joined = [g for g in groups if any(track.comparison(m)[0] for m in g)]
         groups = [g for g in groups if not any(g is j for j in joined)]  # by identity
         groups.append([track] + [m for g in joined for m in g])
     merged = []
@@ -192,8 +222,7 @@ def _merged(tracks: list[_Track], grid: list[float]) -> list[_Track]:
         for eps in grid:
             found = [m for m in group if eps in m.rows and not math.isnan(m.rows[eps][1])]
             if found:
-                nearest = min(found, key=lambda m: abs(m.candidate.cycle.point.eps - eps))
-                rows[eps] = nearest.rows[eps]
+                rows[eps] = min(found, key=lambda m: m.distance(eps)).rows[eps]
         best = max(group, key=lambda m: m.candidate.cycle.starts)
         merged.append(_Track(best.candidate, rows))
     return merged
@@ -307,7 +336,9 @@ def compute_family_bands(
     method = (
         "analysis.families.stick_slip_families at the census points, each family continued "
         "along ups (analysis.family_windows.family_window) and tracked over the eps samples "
-        "(family_curve); bands that agree to 1e-4 merged"
+        "(family_curve); tracks that agree to 1e-4 wherever both found a family merged, where "
+        "they agree at some eps and differ at others the track with the nearer census eps "
+        "keeps the agreeing rows"
         + (f"; not continued: {'; '.join(failures)}" if failures else "")
     )
     return FamilyBands(
