@@ -151,8 +151,8 @@ def test_at_p3_the_advisor_reports_a_whole_string_family_the_census_finds(
 ) -> None:
     """A whole-string (period about 7) family that simulation finds at P3 is in the
     advisory with its window and period, beside the period-1 family (index 0). The file's
-    census is a lower bound: of the two whole-string families these 12 starts reach, it
-    has the one of period 7.2886 and misses the one of 7.2812 (README)."""
+    census is a lower bound; it has both whole-string families these 12 starts reach, of
+    periods 7.2812 and 7.2886 (README)."""
     boundaries = shipped.select(10).boundaries
     advice = assess(shipped.select(10), SCALE, SETTINGS, _command(368.0, 246.0))
     values = advice.key_values()
@@ -177,7 +177,33 @@ def test_at_p3_the_advisor_reports_a_whole_string_family_the_census_finds(
                 matched.append(index)
                 seconds = SCALE.time_to_si(found.cycle.period)
                 assert periods[indices.index(index)] == pytest.approx(seconds, rel=0.01)
-    assert matched
+    assert len(set(matched)) >= 2
+
+
+
+def test_the_advisory_has_the_margins_to_every_band_and_they_agree_with_its_families(
+    shipped: BoundaryLibrary,
+) -> None:
+    """At P3 (n = 10) band k is listed exactly where its born margin is positive and its
+    dies margin negative, and the margins are the band's ends in N m."""
+    boundaries = shipped.select(10).boundaries
+    assert boundaries.families is not None
+    eps, ups = 368.0, 246.0
+    values = assess(shipped.select(10), SCALE, SETTINGS, _command(eps, ups)).key_values()
+    listed = {int(i) for i in values["stick_slip_families"].split(",")} - {0}
+    inside = set()
+    for k in range(1, len(boundaries.families.bands) + 1):
+        born, dies = float(values[f"margin_family{k}_born_nm"]), float(
+            values[f"margin_family{k}_dies_nm"])
+        window = boundaries.families.band_window(k, eps)
+        if window is None:
+            assert math.isnan(born) and math.isnan(dies)
+            continue
+        assert born == pytest.approx(SCALE.torque_to_si(ups - window[0]), rel=1e-8)
+        assert dies == pytest.approx(SCALE.torque_to_si(ups - window[1]), rel=1e-8)
+        if born > 0.0 > dies:
+            inside.add(k)
+    assert inside == listed and listed
 
 
 def test_below_f2_a_family_band_is_stick_slip_that_simulation_reaches(

@@ -117,6 +117,29 @@ def test_region_grid_counts_the_bands_like_the_point_query(banded: Boundaries) -
             assert names[codes[i, j]] == banded.region(float(e), float(u)).name, (e, u)
 
 
+
+def test_margins_reach_the_ends_of_every_band(banded: Boundaries) -> None:
+    """Band k's ends are curves ``family<k>_born`` and ``family<k>_dies``: the ups margin to
+    the band's end at this eps (NaN where the band is not found), the eps margin to the
+    crossing of the end with this ups."""
+    eps, ups = 200.0, 115.0  # inside band 1 (110-120); band 2 is found at 233.3, not 316.7
+    margins = {m.curve: m for m in banded.margins(eps, ups)}
+    assert {"family1_born", "family1_dies", "family2_born", "family2_dies"} <= set(margins)
+    assert margins["family1_born"].ups_margin == pytest.approx(5.0)
+    assert margins["family1_dies"].ups_margin == pytest.approx(-5.0)
+    assert margins["family1_born"].eps_margin == pytest.approx(eps - (ups - 10.0) / 0.5)
+    assert margins["family1_dies"].eps_margin == pytest.approx(eps - (ups - 20.0) / 0.5)
+    band2 = margins["family2_born"]  # at 200 linear between 150 (95) and 233.3 (140)
+    assert band2.ups_margin == pytest.approx(ups - (95.0 + 45.0 * 50.0 / (250.0 / 3.0)))
+    assert eps - band2.eps_margin == pytest.approx(150.0 + 20.0 / 45.0 * (250.0 / 3.0))
+    beyond = {m.curve: m for m in banded.margins(390.0, 215.0)}
+    assert math.isnan(beyond["family2_born"].ups_margin)
+    assert math.isnan(beyond["family2_dies"].eps_margin)  # 215 is above band 2 everywhere
+    assert [m.curve for m in replace(banded, families=None).margins(eps, ups)] == [
+        "H", "F1", "BEB", "F2", "GR-SL",
+    ]
+
+
 # -- the file record ----------------------------------------------------------------------
 def test_families_survive_the_file_round_trip(tmp_path: Path, banded: Boundaries) -> None:
     path = bf.write_boundaries(banded, tmp_path / "b.json")
@@ -353,3 +376,43 @@ def test_boundaries_command_records_the_families(
     assert np.all(np.isfinite(back.families.primary_period))  # the period-1 family tracked
     assert "--families --family-starts 8" in back.families.provenance.command
     assert "stick-slip families besides the period-1 one" in capsys.readouterr().out
+
+
+# -- the shipped files ----------------------------------------------------------------------
+def _shipped(repo_root: Path, n_pipes: int) -> Boundaries:
+    return bf.read_boundaries(repo_root / "config" / "boundaries" / f"boundaries_n{n_pipes}.json")
+
+
+def test_the_shipped_files_up_to_ten_pipes_have_the_families_where_their_census_found_them(
+    repo_root: Path,
+) -> None:
+    """n = 1, 2, 5 and 10 have the record, computed with the current merge rule, and every
+    band is listed at its own census point; the n = 20 file has none."""
+    for n_pipes in (1, 2, 5, 10):
+        shipped = _shipped(repo_root, n_pipes)
+        families = shipped.families
+        assert families is not None, n_pipes
+        assert "where they agree at some eps and differ at others" in families.method
+        assert families.census.starts == 64 and (not families.bands) == (n_pipes == 1), n_pipes
+        for index, band in enumerate(families.bands, start=1):
+            listed = shipped.stick_slip_families(band.census_eps, band.census_ups)
+            assert listed is not None and index in [p.index for p in listed], (n_pipes, index)
+    assert _shipped(repo_root, 20).families is None
+
+
+def test_the_two_pipe_band_holds_a_cycle_simulation_finds(repo_root: Path) -> None:
+    """At the middle eps sample of the n = 2 band, at the middle of its window (far from its
+    census point at eps 500), the query lists it and a 32-start census finds a cycle with
+    its period (1 %; the only other family is the period-1 one)."""
+    shipped = _shipped(repo_root, 2)
+    assert shipped.families is not None
+    (band,) = shipped.families.bands
+    rows = np.nonzero(~np.isnan(band.born))[0]
+    row = int(rows[len(rows) // 2])
+    eps = float(shipped.families.eps[row])
+    ups = 0.5 * float(band.born[row] + band.dies[row])
+    listed = shipped.stick_slip_families(eps, ups)
+    assert listed is not None and 1 in [p.index for p in listed]
+    census = stick_slip_families(DrillString(shipped.params), OperatingPoint(ups=ups, eps=eps), 32)
+    periods = [f.period for f in census.families]
+    assert any(abs(p - band.period[row]) < 0.01 * band.period[row] for p in periods), periods

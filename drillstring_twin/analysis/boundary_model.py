@@ -307,9 +307,10 @@ class Boundaries:
         return max(levels)
 
     def margins(self, eps: float, ups: float) -> tuple[Margin, ...]:
-        """Margins from ``(eps, ups)`` to every curve present (see :class:`Margin`)."""
+        """Margins from ``(eps, ups)`` to every curve present (see :class:`Margin`), the
+        ends of the family bands (``family<k>_born``, ``family<k>_dies``) last."""
         eps, ups = self._check_point(eps, ups)
-        found = []
+        found: list[Margin] = []
         for name in CLOSED_FORM_CURVES:
             gap = ups - self.curve_torque(name, eps)
             found.append(Margin(name, gap, self._eps_gap(name, eps, ups)))
@@ -323,7 +324,23 @@ class Boundaries:
                         samples.eps, samples.values(name), eps, ups
                     ))
                 )
-        return tuple(found)
+        return (*found, *self._band_margins(eps, ups))
+
+    def _band_margins(self, eps: float, ups: float) -> list[Margin]:
+        """Margins to the ends of every family band (the ups margin NaN where the band is
+        not found at ``eps``; the eps margin to the crossing of the ends' polyline)."""
+        if self.families is None:
+            return []
+        found = []
+        for index, band in enumerate(self.families.bands, start=1):
+            window = self.families.band_window(index, eps)
+            for end, (name, values) in enumerate((("born", band.born), ("dies", band.dies))):
+                ups_margin = math.nan if window is None else ups - window[end]
+                found.append(Margin(
+                    f"family{index}_{name}", ups_margin,
+                    nearest_crossing(self.families.eps, values, eps, ups),
+                ))
+        return found
 
     def _eps_gap(self, name: str, eps: float, ups: float) -> float:
         lo, hi = self.eps_range
