@@ -296,6 +296,7 @@ def _print_region(report: dict[str, Any], interpolation: Any, out: TextIO) -> No
         print(f"  stick-slip families (0: the period-1 one): {listed}", file=out)
     print(f"  monostable rotation above ups = {report['monostable_rotation_ups']:.4f}", file=out)
     print("  margins (operating point minus curve): ups at this eps, eps at this ups", file=out)
+    width = max((len(row["curve"]) for row in report["margins"]), default=5)
     for row in report["margins"]:
         cells = [
             "n/a" if row[key] is None else f"{row[key]:+.4f}{unit}"
@@ -305,7 +306,7 @@ def _print_region(report: dict[str, Any], interpolation: Any, out: TextIO) -> No
             )
         ]
         print(
-            f"    {row['curve']:<5} ups {cells[0]:>10} ({cells[1]:>14})  "
+            f"    {row['curve']:<{width}} ups {cells[0]:>10} ({cells[1]:>14})  "
             f"eps {cells[2]:>10} ({cells[3]:>14})",
             file=out,
         )
