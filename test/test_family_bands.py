@@ -383,21 +383,22 @@ def _shipped(repo_root: Path, n_pipes: int) -> Boundaries:
     return bf.read_boundaries(repo_root / "config" / "boundaries" / f"boundaries_n{n_pipes}.json")
 
 
-def test_the_shipped_files_up_to_ten_pipes_have_the_families_where_their_census_found_them(
+def test_the_shipped_files_up_to_twenty_pipes_have_the_families_where_their_census_found_them(
     repo_root: Path,
 ) -> None:
-    """n = 1, 2, 5 and 10 have the record, computed with the current merge rule, and every
-    band is listed at its own census point; the n = 20 file has none."""
-    for n_pipes in (1, 2, 5, 10):
+    """n = 1, 2, 5, 10 and 20 have the record, computed with the current merge rule, and
+    every band is listed at its own census point; the n = 40 file has none."""
+    for n_pipes in (1, 2, 5, 10, 20):
         shipped = _shipped(repo_root, n_pipes)
         families = shipped.families
         assert families is not None, n_pipes
         assert "where they agree at some eps and differ at others" in families.method
-        assert families.census.starts == 64 and (not families.bands) == (n_pipes == 1), n_pipes
+        assert families.census.starts == (32 if n_pipes == 20 else 64), n_pipes
+        assert (not families.bands) == (n_pipes == 1), n_pipes
         for index, band in enumerate(families.bands, start=1):
             listed = shipped.stick_slip_families(band.census_eps, band.census_ups)
             assert listed is not None and index in [p.index for p in listed], (n_pipes, index)
-    assert _shipped(repo_root, 20).families is None
+    assert _shipped(repo_root, 40).families is None
 
 
 def test_the_two_pipe_band_holds_a_cycle_simulation_finds(repo_root: Path) -> None:
