@@ -180,7 +180,6 @@ def test_at_p3_the_advisor_reports_a_whole_string_family_the_census_finds(
     assert len(set(matched)) >= 2
 
 
-
 def test_the_advisory_has_the_margins_to_every_band_and_they_agree_with_its_families(
     shipped: BoundaryLibrary,
 ) -> None:

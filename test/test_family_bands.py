@@ -117,7 +117,6 @@ def test_region_grid_counts_the_bands_like_the_point_query(banded: Boundaries) -
             assert names[codes[i, j]] == banded.region(float(e), float(u)).name, (e, u)
 
 
-
 def test_margins_reach_the_ends_of_every_band(banded: Boundaries) -> None:
     """Band k's ends are curves ``family<k>_born`` and ``family<k>_dies``: the ups margin to
     the band's end at this eps (NaN where the band is not found), the eps margin to the
